@@ -1,0 +1,225 @@
+//! Heuristic planners of spec §8.1: greedy by Δv, time or resource ratio
+//! (reserve-aware), the literal naive greedy-Δv, uniform random, and the
+//! one-step rollout over greedy-ratio. They need only `env`.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::env::AdrEnv;
+use crate::planner::{Planner, valid_actions};
+
+/// What a greedy planner minimises.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Score {
+    /// Δv of the transfer.
+    Dv,
+    /// Duration of the transfer.
+    Time,
+    /// dv/dv_rem + dt/t_rem: the fraction of each remaining resource consumed.
+    Ratio,
+}
+
+impl Score {
+    /// The score of target `k` in `env`'s current state.
+    #[inline]
+    pub fn of(self, env: &AdrEnv, k: usize) -> f64 {
+        let tr = &env.transfers()[k];
+        match self {
+            Score::Dv => tr.dv_km_s,
+            Score::Time => tr.dt_s,
+            Score::Ratio => {
+                tr.dv_km_s / env.dv_rem_km_s().max(1e-6) + tr.dt_s / env.t_rem_s().max(1.0)
+            }
+        }
+    }
+}
+
+/// The reserve-aware greedy rule: among valid debris whose post-visit Δv still covers the return
+/// lower bound, the minimum score (ties to the lowest index); else refuel if valid; else the
+/// valid debris of minimum score; `None` if nothing is valid.
+pub fn greedy_action(env: &AdrEnv, score: Score) -> Option<usize> {
+    let n = env.n_debris();
+    let mask = env.action_masks();
+    let dv = env.dv_rem_km_s();
+    let argmin = |safe_only: bool| {
+        let mut best: Option<(f64, usize)> = None;
+        for k in valid_actions(&mask[..n]) {
+            if safe_only && dv - env.transfers()[k].dv_km_s < env.return_lower_bound(k) {
+                continue;
+            }
+            let s = score.of(env, k);
+            if best.is_none_or(|(b, _)| s < b) {
+                best = Some((s, k));
+            }
+        }
+        best.map(|(_, k)| k)
+    };
+    argmin(true).or_else(|| if mask[n] { Some(n) } else { argmin(false) })
+}
+
+/// Greedy planner over a [`Score`].
+#[derive(Clone, Copy, Debug)]
+pub struct Greedy(pub Score);
+
+impl Planner for Greedy {
+    fn act(&mut self, env: &AdrEnv) -> Option<usize> {
+        greedy_action(env, self.0)
+    }
+}
+
+/// The literal brief: the cheapest valid debris by Δv; refuel only when no debris is valid.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct NaiveDv;
+
+impl Planner for NaiveDv {
+    fn act(&mut self, env: &AdrEnv) -> Option<usize> {
+        let n = env.n_debris();
+        let mask = env.action_masks();
+        let mut best: Option<(f64, usize)> = None;
+        for k in valid_actions(&mask[..n]) {
+            let s = env.transfers()[k].dv_km_s;
+            if best.is_none_or(|(b, _)| s < b) {
+                best = Some((s, k));
+            }
+        }
+        best.map(|(_, k)| k)
+            .or(if mask[n] { Some(n) } else { None })
+    }
+}
+
+/// Uniformly random valid action, seeded per episode.
+#[derive(Clone, Debug)]
+pub struct RandomValid {
+    rng: ChaCha8Rng,
+}
+
+impl RandomValid {
+    /// A random planner with seed `seed` (reseeded by `begin_episode`).
+    pub fn new(seed: u64) -> Self {
+        RandomValid {
+            rng: ChaCha8Rng::seed_from_u64(seed),
+        }
+    }
+}
+
+impl Planner for RandomValid {
+    fn begin_episode(&mut self, seed: u64) {
+        self.rng = ChaCha8Rng::seed_from_u64(seed);
+    }
+    fn act(&mut self, env: &AdrEnv) -> Option<usize> {
+        let valid: Vec<usize> = valid_actions(env.action_masks()).collect();
+        if valid.is_empty() {
+            None
+        } else {
+            Some(valid[self.rng.random_range(0..valid.len())])
+        }
+    }
+}
+
+/// Sum of rewards of following the greedy `score` planner from `env`'s state to the end.
+pub fn greedy_return(env: &mut AdrEnv, score: Score) -> f64 {
+    let mut total = 0.0;
+    while !env.is_done() {
+        let Some(a) = greedy_action(env, score) else {
+            break;
+        };
+        let s = env.step(a);
+        total += s.reward;
+        if s.terminated || s.truncated {
+            break;
+        }
+    }
+    total
+}
+
+/// One-step lookahead ("pilot method", spec §8.1): for the `top_k` valid debris by the base score,
+/// plus refuel when valid, simulate the greedy base planner to the end and take the best return
+/// (strictly better by 1e-9 replaces; earlier candidates win ties).
+#[derive(Clone, Copy, Debug)]
+pub struct Rollout {
+    /// Base score (ratio in the spec).
+    pub score: Score,
+    /// How many debris candidates to simulate (8 in the spec).
+    pub top_k: usize,
+}
+
+impl Default for Rollout {
+    fn default() -> Self {
+        Rollout {
+            score: Score::Ratio,
+            top_k: 8,
+        }
+    }
+}
+
+impl Planner for Rollout {
+    fn act(&mut self, env: &AdrEnv) -> Option<usize> {
+        let n = env.n_debris();
+        let mask = env.action_masks();
+        if !mask.iter().any(|&m| m) {
+            return None;
+        }
+        let mut idx: Vec<(f64, usize)> = valid_actions(&mask[..n])
+            .map(|k| (self.score.of(env, k), k))
+            .collect();
+        idx.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut cands: Vec<usize> = idx.iter().take(self.top_k).map(|&(_, k)| k).collect();
+        if mask[n] {
+            cands.push(n);
+        }
+        let mut best: Option<(f64, usize)> = None;
+        for a in cands {
+            let mut e = env.clone();
+            let s = e.step(a);
+            let mut v = s.reward;
+            if !s.terminated {
+                v += greedy_return(&mut e, self.score);
+            }
+            if best.is_none_or(|(bv, _)| v > bv + 1e-9) {
+                best = Some((v, a));
+            }
+        }
+        best.map(|(_, a)| a)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::{EnvConfig, Scenario};
+    use crate::planner::run_episode;
+
+    #[test]
+    fn planners_only_take_valid_actions_and_finish() {
+        let mut env = AdrEnv::new(EnvConfig::for_scenario(Scenario::ReducedTime), 5).unwrap();
+        let planners: Vec<Box<dyn Planner>> = vec![
+            Box::new(Greedy(Score::Ratio)),
+            Box::new(Greedy(Score::Dv)),
+            Box::new(Greedy(Score::Time)),
+            Box::new(NaiveDv),
+            Box::new(RandomValid::new(1)),
+            Box::new(Rollout::default()),
+        ];
+        for mut p in planners {
+            env.reset_seeded(3);
+            let out = run_episode(&mut env, p.as_mut(), None);
+            assert!(!out.invalid_action);
+            assert!(env.is_done());
+            assert!(out.visits > 0);
+        }
+    }
+
+    #[test]
+    fn rollout_is_at_least_as_good_as_its_base_on_average() {
+        let cfg = EnvConfig::for_scenario(Scenario::Nominal);
+        let mut env = AdrEnv::new(cfg, 0).unwrap();
+        let (mut g, mut r) = (0.0, 0.0);
+        for seed in 0..3 {
+            env.reset_seeded(seed);
+            let mut e2 = env.clone();
+            g += run_episode(&mut env, &mut Greedy(Score::Ratio), None).reward;
+            r += run_episode(&mut e2, &mut Rollout::default(), None).reward;
+        }
+        assert!(r >= g, "rollout {r} < greedy {g}");
+    }
+}

@@ -1,0 +1,234 @@
+//! Debris fields: sampling (spec §3), the per-case seed rule, and CSV I/O in the
+//! format of `itest_seed1000_field.csv` (altitude km, inclination deg, RAAN deg, u₀ deg).
+
+use std::path::Path;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::env::config::EnvConfig;
+use crate::error::{Error, Result};
+use crate::orbit::{CircularOrbit, DEG, TWO_PI};
+
+/// The debris of one episode, each on a circular orbit with its phase at t = 0.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DebrisField {
+    /// The debris orbits, index k = action k.
+    pub debris: Vec<CircularOrbit>,
+}
+
+/// The seed of test case `k` under base seed `base`: `base + k` (wrapping).
+///
+/// Every planner of an evaluation sees the field `DebrisField::sample(&mut ChaCha8Rng::seed_from_u64(case_seed(base, k)), cfg)`
+/// for case k, so the same `--seed` gives the same fields on every machine.
+pub fn case_seed(base: u64, k: u64) -> u64 {
+    base.wrapping_add(k)
+}
+
+impl DebrisField {
+    /// Draw a field: the N altitudes, then the N inclinations, the N RAANs, the N u₀ (spec §3 order).
+    pub fn sample<R: Rng + ?Sized>(rng: &mut R, cfg: &EnvConfig) -> Self {
+        let n = cfg.n_debris;
+        let uni = |rng: &mut R, lo: f64, hi: f64| {
+            if hi > lo {
+                rng.random_range(lo..hi)
+            } else {
+                lo
+            }
+        };
+        let alt: Vec<f64> = (0..n)
+            .map(|_| uni(rng, cfg.debris_altitude_km[0], cfg.debris_altitude_km[1]))
+            .collect();
+        let inc: Vec<f64> = (0..n)
+            .map(|_| {
+                uni(
+                    rng,
+                    cfg.debris_inclination_deg[0],
+                    cfg.debris_inclination_deg[1],
+                ) * DEG
+            })
+            .collect();
+        let w = cfg.debris_raan_half_width_deg;
+        let raan: Vec<f64> = (0..n)
+            .map(|_| (cfg.station_raan_deg + uni(rng, -w, w)) * DEG)
+            .collect();
+        let u0: Vec<f64> = (0..n).map(|_| uni(rng, 0.0, TWO_PI)).collect();
+        DebrisField {
+            debris: (0..n)
+                .map(|k| CircularOrbit {
+                    r_km: cfg.re_km + alt[k],
+                    inc_rad: inc[k],
+                    raan_rad: raan[k],
+                    u0_rad: u0[k],
+                })
+                .collect(),
+        }
+    }
+
+    /// The field of seed `seed` (see [`case_seed`]).
+    pub fn from_seed(seed: u64, cfg: &EnvConfig) -> Self {
+        Self::sample(&mut ChaCha8Rng::seed_from_u64(seed), cfg)
+    }
+
+    /// Number of debris.
+    pub fn len(&self) -> usize {
+        self.debris.len()
+    }
+
+    /// True if the field has no debris.
+    pub fn is_empty(&self) -> bool {
+        self.debris.is_empty()
+    }
+
+    /// Parse CSV text with header `index,altitude_km,inclination_deg,raan_deg,u0_deg`
+    /// (the index column is optional; rows are taken in file order). `re_km` converts altitude to radius.
+    ///
+    /// # Errors
+    /// [`Error::FieldCsv`] naming the 1-based line of the first malformed row, or an empty field.
+    pub fn from_csv_str(text: &str, path: &Path, re_km: f64) -> Result<Self> {
+        let err = |line: usize, message: String| Error::FieldCsv {
+            path: path.to_path_buf(),
+            line,
+            message,
+        };
+        let mut rdr = csv::ReaderBuilder::new()
+            .trim(csv::Trim::All)
+            .from_reader(text.as_bytes());
+        let headers = rdr.headers().map_err(|e| err(1, e.to_string()))?.clone();
+        let col = |name: &str| headers.iter().position(|h| h == name);
+        let need = ["altitude_km", "inclination_deg", "raan_deg", "u0_deg"];
+        let mut idx = [0usize; 4];
+        for (i, name) in need.iter().enumerate() {
+            idx[i] = col(name).ok_or_else(|| {
+                err(
+                    1,
+                    format!(
+                        "missing column `{name}` (header must name {})",
+                        need.join(",")
+                    ),
+                )
+            })?;
+        }
+        let mut debris = Vec::new();
+        for rec in rdr.records() {
+            let rec = rec.map_err(|e| {
+                let line = e.position().map_or(0, |p| p.line() as usize);
+                err(line, e.to_string())
+            })?;
+            let line = rec.position().map_or(0, |p| p.line() as usize);
+            let mut v = [0.0f64; 4];
+            for (i, &c) in idx.iter().enumerate() {
+                let s = rec
+                    .get(c)
+                    .ok_or_else(|| err(line, format!("missing value for `{}`", need[i])))?;
+                v[i] = s
+                    .parse::<f64>()
+                    .map_err(|_| err(line, format!("`{}` is not a number: {s:?}", need[i])))?;
+                if !v[i].is_finite() {
+                    return Err(err(line, format!("`{}` is not finite", need[i])));
+                }
+            }
+            if v[0] + re_km <= 0.0 {
+                return Err(err(
+                    line,
+                    format!("altitude {} km is below the Earth's centre", v[0]),
+                ));
+            }
+            debris.push(CircularOrbit {
+                r_km: re_km + v[0],
+                inc_rad: v[1] * DEG,
+                raan_rad: v[2] * DEG,
+                u0_rad: v[3] * DEG,
+            });
+        }
+        if debris.is_empty() {
+            return Err(err(1, "the field has no debris rows".into()));
+        }
+        Ok(DebrisField { debris })
+    }
+
+    /// Read a field CSV file.
+    ///
+    /// # Errors
+    /// [`Error::Io`] if unreadable, [`Error::FieldCsv`] if malformed.
+    pub fn read_csv(path: &Path, re_km: f64) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Self::from_csv_str(&text, path, re_km)
+    }
+
+    /// CSV text of this field, 12 decimals, in the reference's format.
+    pub fn to_csv_string(&self, re_km: f64) -> String {
+        let mut s = String::from("index,altitude_km,inclination_deg,raan_deg,u0_deg\n");
+        for (k, o) in self.debris.iter().enumerate() {
+            s.push_str(&format!(
+                "{k},{:.12},{:.12},{:.12},{:.12}\n",
+                o.r_km - re_km,
+                o.inc_rad / DEG,
+                o.raan_rad / DEG,
+                o.u0_rad / DEG
+            ));
+        }
+        s
+    }
+
+    /// Write the field as CSV (atomically).
+    ///
+    /// # Errors
+    /// [`Error::Io`].
+    pub fn write_csv(&self, path: &Path, re_km: f64) -> Result<()> {
+        crate::error::write_atomic(path, self.to_csv_string(re_km).as_bytes())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sampled_fields_respect_the_ranges_and_are_seeded() {
+        let cfg = EnvConfig::default();
+        let f = DebrisField::from_seed(7, &cfg);
+        assert_eq!(f.len(), 50);
+        for o in &f.debris {
+            let h = o.r_km - cfg.re_km;
+            assert!((700.0..800.0).contains(&h));
+            assert!((94.0 * DEG..98.0 * DEG).contains(&o.inc_rad));
+            assert!(o.raan_rad.abs() <= 0.5 * DEG);
+            assert!((0.0..TWO_PI).contains(&o.u0_rad));
+        }
+        assert_eq!(f, DebrisField::from_seed(7, &cfg));
+        assert_ne!(f, DebrisField::from_seed(8, &cfg));
+    }
+
+    #[test]
+    fn csv_round_trips_and_bad_lines_are_named() {
+        let cfg = EnvConfig::default();
+        let f = DebrisField::from_seed(3, &cfg);
+        let text = f.to_csv_string(cfg.re_km);
+        let g = DebrisField::from_csv_str(&text, Path::new("x.csv"), cfg.re_km).unwrap();
+        for (a, b) in f.debris.iter().zip(&g.debris) {
+            assert!((a.r_km - b.r_km).abs() < 1e-9 && (a.u0_rad - b.u0_rad).abs() < 1e-12);
+        }
+        let bad =
+            "index,altitude_km,inclination_deg,raan_deg,u0_deg\n0,750,96,0,10\n1,760,abc,0,10\n";
+        let e = DebrisField::from_csv_str(bad, Path::new("bad.csv"), cfg.re_km)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("bad.csv") && e.contains("line 3") && e.contains("inclination_deg"),
+            "{e}"
+        );
+        let short = "index,altitude_km,inclination_deg,raan_deg,u0_deg\n0,750,96\n";
+        let e = DebrisField::from_csv_str(short, Path::new("s.csv"), cfg.re_km)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("line 2"), "{e}");
+        let nohdr = "a,b\n1,2\n";
+        let e = DebrisField::from_csv_str(nohdr, Path::new("h.csv"), cfg.re_km)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("line 1") && e.contains("altitude_km"), "{e}");
+        let empty = "index,altitude_km,inclination_deg,raan_deg,u0_deg\n";
+        assert!(DebrisField::from_csv_str(empty, Path::new("e.csv"), cfg.re_km).is_err());
+    }
+}

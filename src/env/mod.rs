@@ -1,0 +1,472 @@
+//! The ADR mission as an MDP (spec §5): [`AdrEnv`], its action mask and
+//! observation, and the vectorized [`VecEnv`].
+//!
+//! The chaser always sits on one of the N+1 objects (a debris it visited or the
+//! station), so the state is (object index, t, Δv left, visited set, refuel
+//! counters) and all plane geometry is static: per-field tables live in an
+//! `Arc<FieldTables>` shared by clones, and a clone costs a few small copies.
+//! This module knows orbits and masks, never tensors, burn or PPO.
+
+pub mod config;
+pub mod field;
+pub mod transfer;
+pub mod vec_env;
+
+use std::sync::Arc;
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+pub use config::{EnvConfig, Mission, Physics, Randomization, Scenario};
+pub use field::{DebrisField, case_seed};
+pub use transfer::{FieldTables, PlaneMode, Transfer};
+pub use vec_env::{EpisodeStats, VecEnv};
+
+use crate::error::Result;
+use crate::orbit::{DAY_S, DEG};
+
+/// Global features at the start of the observation (spec §5.5, indices 0–8).
+pub const N_GLOBAL: usize = 9;
+/// Chaser orbital elements (indices 9–13).
+pub const N_CHASER: usize = 5;
+/// Features per object row.
+pub const N_PER_OBJECT: usize = 12;
+/// Δv normaliser, km/s (the top of the DR range).
+pub const DVN_KM_S: f64 = 3.5;
+/// Time normaliser, s (7 days).
+pub const TN_S: f64 = 7.0 * DAY_S;
+
+/// Observation length for `n_debris` debris: 14 + 12·(N+1) (626 for N = 50).
+pub const fn obs_size(n_debris: usize) -> usize {
+    N_GLOBAL + N_CHASER + N_PER_OBJECT * (n_debris + 1)
+}
+
+/// Number of actions for `n_debris` debris: one per debris plus refuel (51 for N = 50).
+pub const fn n_actions(n_debris: usize) -> usize {
+    n_debris + 1
+}
+
+/// Everything `step` reports beside reward and flags (spec §5.8).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepInfo {
+    /// Δv spent by the step, km/s.
+    pub dv_used_km_s: f64,
+    /// Transfer duration of the step, s (the refuel dwell not included).
+    pub dt_used_s: f64,
+    /// Altitude of the co-elliptic phasing orbit used, km.
+    pub h_coe_km: f64,
+    /// Where the plane change happened.
+    pub plane_mode: PlaneMode,
+    /// Mission time after the step, s.
+    pub t_s: f64,
+    /// Δv left after the step, km/s.
+    pub dv_rem_km_s: f64,
+    /// Debris visited so far.
+    pub visited_count: usize,
+    /// Refuels so far.
+    pub n_refuel: usize,
+    /// The action was not in the mask (or out of range): nothing changed and the episode ended.
+    pub invalid_action: bool,
+}
+
+/// What [`AdrEnv::step`] returns.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Step {
+    /// +1 per visit, −0.5 per refuel, 0 for an invalid action.
+    pub reward: f64,
+    /// All debris visited, no valid action left, or an invalid action.
+    pub terminated: bool,
+    /// Step cap 2N+2 reached (a safety guard, unreachable with masking).
+    pub truncated: bool,
+    /// Details.
+    pub info: StepInfo,
+}
+
+/// The multi-debris rendezvous environment.
+#[derive(Clone, Debug)]
+pub struct AdrEnv {
+    cfg: Arc<EnvConfig>,
+    tables: Arc<FieldTables>,
+    mission: Mission,
+    at: usize,
+    t: f64,
+    dv_rem: f64,
+    visited: Vec<bool>,
+    n_visited: usize,
+    since_refuel: usize,
+    n_refuel: usize,
+    steps: usize,
+    done: bool,
+    transfers: Vec<Transfer>,
+    mask: Vec<bool>,
+    rng: ChaCha8Rng,
+}
+
+impl AdrEnv {
+    /// A validated environment whose reset RNG is seeded with `seed`, already reset once.
+    ///
+    /// # Errors
+    /// [`crate::Error::Config`] if `cfg` fails validation.
+    pub fn new(cfg: EnvConfig, seed: u64) -> Result<Self> {
+        cfg.validate("env.")?;
+        let cfg = Arc::new(cfg);
+        let phys = Arc::new(cfg.physics());
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let (mission, field) = draw_episode(&cfg, &mut rng);
+        let tables = Arc::new(FieldTables::new(phys, &field.debris));
+        let mut env = AdrEnv {
+            mission,
+            at: 0,
+            t: 0.0,
+            dv_rem: 0.0,
+            visited: vec![false; cfg.n_debris],
+            n_visited: 0,
+            since_refuel: 0,
+            n_refuel: 0,
+            steps: 0,
+            done: false,
+            transfers: vec![Transfer::SKIPPED; cfg.n_debris + 1],
+            mask: vec![false; cfg.n_debris + 1],
+            cfg,
+            tables,
+            rng,
+        };
+        env.start();
+        Ok(env)
+    }
+
+    /// New episode from the env's own RNG: (DR draws if randomising, then) a new field.
+    pub fn reset(&mut self) {
+        let (mission, field) = draw_episode(&self.cfg, &mut self.rng);
+        self.install(mission, &field);
+    }
+
+    /// Reseed the RNG with `seed`, then [`reset`](Self::reset).
+    pub fn reset_seeded(&mut self, seed: u64) {
+        self.rng = ChaCha8Rng::seed_from_u64(seed);
+        self.reset();
+    }
+
+    /// New episode on a given field and mission (evaluation on fixed cases, CSV fields).
+    ///
+    /// # Panics
+    /// If the field's size differs from the config's `n_debris`.
+    pub fn reset_with(&mut self, field: &DebrisField, mission: Mission) {
+        assert_eq!(
+            field.len(),
+            self.cfg.n_debris,
+            "field size must match env.n_debris"
+        );
+        self.install(mission, field);
+    }
+
+    fn install(&mut self, mission: Mission, field: &DebrisField) {
+        self.mission = mission;
+        self.tables = Arc::new(FieldTables::new(self.tables.phys.clone(), &field.debris));
+        self.start();
+    }
+
+    fn start(&mut self) {
+        self.at = self.cfg.n_debris;
+        self.t = 0.0;
+        self.dv_rem = self.mission.dv_max_km_s;
+        self.visited.iter_mut().for_each(|v| *v = false);
+        self.n_visited = 0;
+        self.since_refuel = 0;
+        self.n_refuel = 0;
+        self.steps = 0;
+        self.done = false;
+        self.refresh();
+    }
+
+    /// Recompute the transfer table and the mask for the current state.
+    fn refresh(&mut self) {
+        let tables = &*self.tables;
+        let row = tables.row(self.at);
+        let n = self.cfg.n_debris;
+        let t_rem = self.t_rem_s();
+        let phys = &tables.phys;
+        for b in 0..=n {
+            let tr = if b < n && self.visited[b] {
+                Transfer::SKIPPED
+            } else {
+                let extra = if b == n { phys.refuel_dwell_s } else { 0.0 };
+                row.evaluate(tables, b, self.t, self.dv_rem, t_rem, extra)
+            };
+            self.transfers[b] = tr;
+            self.mask[b] = if b < n {
+                !self.visited[b]
+                    && tr.feasible
+                    && (!phys.reserve_return
+                        || self.dv_rem - tr.dv_km_s >= tables.objects[b].lb_return)
+            } else {
+                self.since_refuel >= 1 && tr.feasible
+            };
+        }
+    }
+
+    /// Take action `a` (0..N−1: debris a; N: refuel). An action outside the mask (or out of
+    /// range) leaves the state unchanged, gives reward 0 and terminates (spec §5.4).
+    pub fn step(&mut self, a: usize) -> Step {
+        let n = self.cfg.n_debris;
+        if self.done || a > n || !self.mask[a] {
+            self.done = true;
+            return Step {
+                reward: 0.0,
+                terminated: true,
+                truncated: false,
+                info: self.info(0.0, 0.0, f64::NAN, PlaneMode::A, true),
+            };
+        }
+        let tr = self.transfers[a];
+        let (r_p, mode) = self
+            .tables
+            .row(self.at)
+            .option_detail(&self.tables, a, tr.option);
+        let phys = &self.tables.phys;
+        self.dv_rem -= tr.dv_km_s;
+        self.t += tr.dt_s;
+        let reward = if a < n {
+            self.visited[a] = true;
+            self.n_visited += 1;
+            self.since_refuel += 1;
+            phys.reward_visit
+        } else {
+            self.t += phys.refuel_dwell_s;
+            self.dv_rem = self.mission.dv_max_km_s;
+            self.since_refuel = 0;
+            self.n_refuel += 1;
+            phys.reward_refuel
+        };
+        self.at = a;
+        self.steps += 1;
+        self.refresh();
+        let terminated = self.n_visited == n || !self.mask.iter().any(|&m| m);
+        let truncated = !terminated && self.steps >= 2 * n + 2;
+        self.done = terminated || truncated;
+        let h_coe = r_p - self.cfg.re_km;
+        Step {
+            reward,
+            terminated,
+            truncated,
+            info: self.info(tr.dv_km_s, tr.dt_s, h_coe, mode, false),
+        }
+    }
+
+    fn info(
+        &self,
+        dv: f64,
+        dt: f64,
+        h_coe_km: f64,
+        plane_mode: PlaneMode,
+        invalid_action: bool,
+    ) -> StepInfo {
+        StepInfo {
+            dv_used_km_s: dv,
+            dt_used_s: dt,
+            h_coe_km,
+            plane_mode,
+            t_s: self.t,
+            dv_rem_km_s: self.dv_rem,
+            visited_count: self.n_visited,
+            n_refuel: self.n_refuel,
+            invalid_action,
+        }
+    }
+
+    /// The action mask (spec §5.2), length N+1.
+    pub fn action_masks(&self) -> &[bool] {
+        &self.mask
+    }
+
+    /// Alias of [`action_masks`](Self::action_masks), for parity with the paper's `valid_action_mask()`.
+    pub fn valid_action_mask(&self) -> &[bool] {
+        &self.mask
+    }
+
+    /// The transfer table of the current state: what each action would cost (visited debris: [`Transfer::SKIPPED`]).
+    pub fn transfers(&self) -> &[Transfer] {
+        &self.transfers
+    }
+
+    /// Write the observation of spec §5.5 into `out`.
+    ///
+    /// # Panics
+    /// If `out.len() != obs_size(N)`.
+    pub fn write_observation(&self, out: &mut [f32]) {
+        let n = self.cfg.n_debris;
+        assert_eq!(out.len(), obs_size(n), "observation buffer length");
+        let tables = &*self.tables;
+        let ch = &tables.objects[self.at];
+        let u_c = ch.orbit.u0_rad + ch.n * self.t;
+        let t_rem = self.t_rem_s();
+        let refuel_ok = self.since_refuel >= 1;
+        let f = |b: bool| if b { 1.0 } else { 0.0 };
+        let g = [
+            self.dv_rem / DVN_KM_S,
+            self.dv_rem / self.mission.dv_max_km_s,
+            self.mission.dv_max_km_s / DVN_KM_S,
+            t_rem / TN_S,
+            self.t / self.mission.duration_s,
+            f(refuel_ok),
+            f(self.at == n),
+            self.n_visited as f64 / n as f64,
+            self.n_refuel.min(10) as f64 / 10.0,
+            (ch.orbit.r_km - self.cfg.re_km - 750.0) / 50.0,
+            (ch.orbit.inc_rad - 96.0 * DEG) / (2.0 * DEG),
+            (ch.orbit.raan_rad - tables.phys.station.raan_rad) / (2.0 * DEG),
+            u_c.sin(),
+            u_c.cos(),
+        ];
+        for (o, v) in out.iter_mut().zip(g) {
+            *o = v as f32;
+        }
+        let dv_den = self.dv_rem.max(1e-6);
+        let t_den = t_rem.max(1.0);
+        for (k, obj) in tables.objects.iter().enumerate() {
+            let row = &mut out[N_GLOBAL + N_CHASER + N_PER_OBJECT * k..][..N_PER_OBJECT];
+            if k < n && self.visited[k] {
+                row.fill(0.0);
+                row[0] = 1.0;
+                continue;
+            }
+            let tr = &self.transfers[k];
+            let (su, cu) = (obj.orbit.u0_rad + obj.n * self.t - u_c).sin_cos();
+            let vals = [
+                f(if k < n { self.visited[k] } else { refuel_ok }),
+                f(self.mask[k]),
+                tr.dv_km_s.clamp(0.0, 5.0),
+                (tr.dt_s / DAY_S).clamp(0.0, 5.0),
+                (tr.dv_km_s / dv_den).clamp(0.0, 2.0),
+                (tr.dt_s / t_den).clamp(0.0, 2.0),
+                obj.lb_return.clamp(0.0, 5.0),
+                (obj.orbit.r_km - ch.orbit.r_km) / 100.0,
+                (obj.orbit.inc_rad - ch.orbit.inc_rad) / (4.0 * DEG),
+                (obj.orbit.raan_rad - ch.orbit.raan_rad) * obj.orbit.inc_rad.sin() / (4.0 * DEG),
+                su,
+                cu,
+            ];
+            for (o, v) in row.iter_mut().zip(vals) {
+                *o = v as f32;
+            }
+        }
+    }
+
+    /// The observation as a new vector.
+    pub fn observation(&self) -> Vec<f32> {
+        let mut v = vec![0.0; obs_size(self.cfg.n_debris)];
+        self.write_observation(&mut v);
+        v
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &EnvConfig {
+        &self.cfg
+    }
+
+    /// The shared per-field tables.
+    pub fn tables(&self) -> &FieldTables {
+        &self.tables
+    }
+
+    /// The current mission (after any DR draw).
+    pub fn mission(&self) -> Mission {
+        self.mission
+    }
+
+    /// Number of debris N.
+    pub fn n_debris(&self) -> usize {
+        self.cfg.n_debris
+    }
+
+    /// Number of actions N+1.
+    pub fn n_actions(&self) -> usize {
+        self.cfg.n_debris + 1
+    }
+
+    /// Observation length.
+    pub fn obs_size(&self) -> usize {
+        obs_size(self.cfg.n_debris)
+    }
+
+    /// Index of the object the chaser sits on (N = the station).
+    pub fn current_object(&self) -> usize {
+        self.at
+    }
+
+    /// Mission time, s.
+    pub fn t_s(&self) -> f64 {
+        self.t
+    }
+
+    /// Time left, s.
+    pub fn t_rem_s(&self) -> f64 {
+        self.mission.duration_s - self.t
+    }
+
+    /// Δv left in the tank, km/s.
+    pub fn dv_rem_km_s(&self) -> f64 {
+        self.dv_rem
+    }
+
+    /// Visited flags of the debris.
+    pub fn visited(&self) -> &[bool] {
+        &self.visited
+    }
+
+    /// Number of debris visited.
+    pub fn visited_count(&self) -> usize {
+        self.n_visited
+    }
+
+    /// Number of refuels.
+    pub fn n_refuel(&self) -> usize {
+        self.n_refuel
+    }
+
+    /// Visits since the last refuel (refuelling needs at least one).
+    pub fn since_refuel(&self) -> usize {
+        self.since_refuel
+    }
+
+    /// Steps taken this episode.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// Whether the episode has ended.
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+
+    /// Return-to-station Δv lower bound from object `k`, km/s.
+    pub fn return_lower_bound(&self, k: usize) -> f64 {
+        self.tables.objects[k].lb_return
+    }
+}
+
+/// Draw one episode's mission and field from `rng`: with DR, dv_max then duration, then the field.
+pub fn draw_episode<R: Rng + ?Sized>(cfg: &EnvConfig, rng: &mut R) -> (Mission, DebrisField) {
+    let mission = if cfg.randomize {
+        let r = &cfg.randomization;
+        let u = |rng: &mut R, [lo, hi]: [f64; 2]| {
+            if hi > lo {
+                rng.random_range(lo..hi)
+            } else {
+                lo
+            }
+        };
+        let dv = u(rng, r.dv_max_km_s);
+        let days = u(rng, r.duration_days);
+        Mission {
+            dv_max_km_s: dv,
+            duration_s: days * DAY_S,
+        }
+    } else {
+        cfg.mission()
+    };
+    (mission, DebrisField::sample(rng, cfg))
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,180 @@
+//! N environments stepped in parallel with rayon, with auto-reset.
+//!
+//! Buffers are contiguous and indexed `[env * obs_size + i]` so that they can be
+//! turned into tensors as they are. When an episode ends, the observation that
+//! ended it is kept in `final_obs` (for bootstrapping truncated episodes), the
+//! environment resets from its own RNG, and `obs` holds the new first observation.
+//! Environment i's RNG is seeded with [`env_seed`]`(seed, i)`, so the trajectories
+//! depend on the seed only, never on the thread count.
+
+use rayon::prelude::*;
+
+use crate::env::{AdrEnv, EnvConfig, obs_size};
+use crate::error::Result;
+
+/// Seed of environment `index` of a vectorized env with base `seed` (SplitMix64 of both).
+pub fn env_seed(seed: u64, index: usize) -> u64 {
+    let mut z = seed
+        ^ (index as u64)
+            .wrapping_add(1)
+            .wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Summary of a finished episode.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EpisodeStats {
+    /// Which environment.
+    pub env: usize,
+    /// Sum of rewards.
+    pub reward: f64,
+    /// Steps.
+    pub length: usize,
+    /// Debris visited.
+    pub visits: usize,
+    /// Refuels.
+    pub refuels: usize,
+}
+
+/// A batch of [`AdrEnv`]s with flat buffers.
+#[derive(Clone, Debug)]
+pub struct VecEnv {
+    envs: Vec<AdrEnv>,
+    obs_size: usize,
+    n_actions: usize,
+    /// Current observations, `n_envs × obs_size`.
+    pub obs: Vec<f32>,
+    /// Current masks, `n_envs × n_actions`.
+    pub masks: Vec<bool>,
+    /// Rewards of the last step.
+    pub rewards: Vec<f32>,
+    /// Terminated flags of the last step.
+    pub terminated: Vec<bool>,
+    /// Truncated flags of the last step.
+    pub truncated: Vec<bool>,
+    /// Observation that ended the episode, valid where `terminated || truncated`.
+    pub final_obs: Vec<f32>,
+    ep_reward: Vec<f64>,
+    ep_len: Vec<usize>,
+    finished: Vec<EpisodeStats>,
+}
+
+impl VecEnv {
+    /// `n_envs` environments of `cfg`, env i seeded with [`env_seed`]`(seed, i)`.
+    ///
+    /// # Errors
+    /// [`crate::Error::Config`] for an invalid config or `n_envs == 0`.
+    pub fn new(cfg: &EnvConfig, n_envs: usize, seed: u64) -> Result<Self> {
+        if n_envs == 0 {
+            return Err(crate::Error::config("n_envs", "must be at least 1"));
+        }
+        let envs = (0..n_envs)
+            .map(|i| AdrEnv::new(cfg.clone(), env_seed(seed, i)))
+            .collect::<Result<Vec<_>>>()?;
+        let os = obs_size(cfg.n_debris);
+        let na = cfg.n_debris + 1;
+        let mut v = VecEnv {
+            obs: vec![0.0; n_envs * os],
+            masks: vec![false; n_envs * na],
+            rewards: vec![0.0; n_envs],
+            terminated: vec![false; n_envs],
+            truncated: vec![false; n_envs],
+            final_obs: vec![0.0; n_envs * os],
+            ep_reward: vec![0.0; n_envs],
+            ep_len: vec![0; n_envs],
+            finished: Vec::new(),
+            envs,
+            obs_size: os,
+            n_actions: na,
+        };
+        for i in 0..n_envs {
+            v.envs[i].write_observation(&mut v.obs[i * os..(i + 1) * os]);
+            v.masks[i * na..(i + 1) * na].copy_from_slice(v.envs[i].action_masks());
+        }
+        Ok(v)
+    }
+
+    /// Number of environments.
+    pub fn n_envs(&self) -> usize {
+        self.envs.len()
+    }
+
+    /// Observation length.
+    pub fn obs_size(&self) -> usize {
+        self.obs_size
+    }
+
+    /// Actions per environment.
+    pub fn n_actions(&self) -> usize {
+        self.n_actions
+    }
+
+    /// The environments (read only).
+    pub fn envs(&self) -> &[AdrEnv] {
+        &self.envs
+    }
+
+    /// Step every environment with its action, in parallel; finished episodes auto-reset.
+    ///
+    /// # Panics
+    /// If `actions.len() != n_envs`.
+    pub fn step(&mut self, actions: &[usize]) {
+        assert_eq!(actions.len(), self.envs.len(), "one action per environment");
+        let (os, na) = (self.obs_size, self.n_actions);
+        let results: Vec<Option<EpisodeStats>> = self
+            .envs
+            .par_iter_mut()
+            .zip(self.obs.par_chunks_mut(os))
+            .zip(self.final_obs.par_chunks_mut(os))
+            .zip(self.masks.par_chunks_mut(na))
+            .zip(self.rewards.par_iter_mut())
+            .zip(
+                self.terminated
+                    .par_iter_mut()
+                    .zip(self.truncated.par_iter_mut()),
+            )
+            .zip(
+                self.ep_reward
+                    .par_iter_mut()
+                    .zip(self.ep_len.par_iter_mut()),
+            )
+            .zip(actions.par_iter())
+            .enumerate()
+            .map(
+                |(i, (((((((env, obs), fin), mask), rew), (term, trunc)), (epr, epl)), &a))| {
+                    let s = env.step(a);
+                    *rew = s.reward as f32;
+                    *term = s.terminated;
+                    *trunc = s.truncated;
+                    *epr += s.reward;
+                    *epl += 1;
+                    let mut done_stats = None;
+                    if s.terminated || s.truncated {
+                        env.write_observation(fin);
+                        done_stats = Some(EpisodeStats {
+                            env: i,
+                            reward: *epr,
+                            length: *epl,
+                            visits: env.visited_count(),
+                            refuels: env.n_refuel(),
+                        });
+                        *epr = 0.0;
+                        *epl = 0;
+                        env.reset();
+                    }
+                    env.write_observation(obs);
+                    mask.copy_from_slice(env.action_masks());
+                    done_stats
+                },
+            )
+            .collect();
+        self.finished.extend(results.into_iter().flatten());
+    }
+
+    /// Episodes finished since the last call, in environment order within each step.
+    pub fn drain_finished(&mut self) -> Vec<EpisodeStats> {
+        std::mem::take(&mut self.finished)
+    }
+}

@@ -1,0 +1,27 @@
+//! # adr: mission planning for Active Debris Removal
+//!
+//! A servicer in low Earth orbit chooses which of N debris to rendezvous with,
+//! in what order, and when to refuel, under a Δv budget and a time limit. This
+//! crate holds the environment of `ADR_ENV_SPEC.md`, heuristic planners, plain
+//! UCT MCTS, a native MaskablePPO on burn, and an evaluator that compares them.
+//!
+//! Module map (imports only point up the list):
+//!
+//! | module | owns | must not know |
+//! |---|---|---|
+//! | [`orbit`] | two-body maths, Hohmann, plane geometry | episodes, RNGs |
+//! | [`env`] | the MDP, masks, observation, vectorized env, fields | tensors, burn |
+//! | [`planner`] | the `Planner` trait, episode runner | any concrete planner |
+//! | [`baselines`] | greedy / rollout / random heuristics | burn |
+//! | [`mcts`] | arena UCT search | burn |
+//! | [`ppo`] | MaskablePPO, policy networks, checkpoints (the only burn user) | eval |
+//! | [`eval`] | running planners on fixed cases, tables, CSV/JSON, plots | ppo, mcts |
+#![warn(missing_docs)]
+
+pub mod baselines;
+pub mod env;
+pub mod error;
+pub mod orbit;
+pub mod planner;
+
+pub use error::{Error, Result};

@@ -1,0 +1,3 @@
+//! The one integration target: replay test, binary smoke runs, golden checks.
+
+mod replay;
