@@ -18,10 +18,14 @@
 //! | [`eval`] | running planners on fixed cases, tables, CSV/JSON, plots | ppo, mcts |
 #![warn(missing_docs)]
 
+pub mod agents;
 pub mod baselines;
 pub mod env;
 pub mod error;
+pub mod eval;
+pub mod mcts;
 pub mod orbit;
 pub mod planner;
+pub mod ppo;
 
 pub use error::{Error, Result};

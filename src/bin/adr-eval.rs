@@ -1,1 +1,251 @@
-fn main() {}
+//! `adr-eval`: compare planners and checkpoints on identical debris fields.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand};
+
+use adr::eval::{self, report};
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "adr-eval",
+    version,
+    about = "Evaluate ADR planners and PPO checkpoints on identical test cases"
+)]
+#[command(args_conflicts_with_subcommands = true)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Option<Cmd>,
+    #[command(flatten)]
+    run: RunArgs,
+}
+
+#[derive(Subcommand, Debug)]
+enum Cmd {
+    /// Combine the outputs of `--shard` runs into one table, CSV, JSON and plots.
+    Merge {
+        /// Output directories of the shards.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Where to write the merged outputs.
+        #[arg(long, default_value = "adr-eval-out")]
+        out: PathBuf,
+        /// Skip the plots.
+        #[arg(long)]
+        no_plots: bool,
+    },
+}
+
+#[derive(Args, Debug)]
+struct RunArgs {
+    /// PPO checkpoint directories (run directories or checkpoints/<name>) to evaluate.
+    checkpoints: Vec<PathBuf>,
+    /// Comma-separated planners (greedy-ratio, greedy-dv, greedy-time, greedy-dv-naive, rollout, random, mcts, mcts-greedy, mcts-minmax, mcts-greedy-minmax).
+    #[arg(long, value_delimiter = ',')]
+    planners: Vec<String>,
+    /// Comma-separated scenarios: nominal, time, fuel.
+    #[arg(long, value_delimiter = ',', default_value = "nominal,time,fuel")]
+    scenarios: Vec<String>,
+    /// Generated test cases per scenario.
+    #[arg(long, default_value_t = 100)]
+    cases: usize,
+    /// Base seed: case k uses the field of seed `seed + k`.
+    #[arg(long, default_value_t = 1000)]
+    seed: u64,
+    /// Evaluate on the debris-field CSVs of this directory (one case per file) instead.
+    #[arg(long)]
+    fields: Option<PathBuf>,
+    /// Number of debris of generated fields.
+    #[arg(long)]
+    debris: Option<usize>,
+    /// Evaluate only shard I of N (0-based), e.g. `--shard $SLURM_ARRAY_TASK_ID/8`.
+    #[arg(long)]
+    shard: Option<String>,
+    /// Labels for the checkpoints, in order (default: the run directory's name).
+    #[arg(long, value_delimiter = ',')]
+    label: Vec<String>,
+    /// Write every step of every episode to this CSV.
+    #[arg(long)]
+    trace: Option<PathBuf>,
+    /// Output directory for table.md, cases.csv, summary.json and plots.
+    #[arg(long, default_value = "adr-eval-out")]
+    out: PathBuf,
+    /// MCTS simulations per decision.
+    #[arg(long, default_value_t = 200)]
+    mcts_simulations: usize,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Skip the plots.
+    #[arg(long)]
+    no_plots: bool,
+}
+
+fn parse_shard(s: &str) -> Result<(usize, usize)> {
+    let (i, n) = s
+        .split_once('/')
+        .with_context(|| format!("--shard {s}: expected I/N, e.g. 0/4"))?;
+    let i: usize = i
+        .trim()
+        .parse()
+        .with_context(|| format!("--shard {s}: I is not a number"))?;
+    let n: usize = n
+        .trim()
+        .parse()
+        .with_context(|| format!("--shard {s}: N is not a number"))?;
+    if n == 0 || i >= n {
+        bail!("--shard {s}: need 0 <= I < N (I is 0-based)");
+    }
+    Ok((i, n))
+}
+
+fn write_outputs(
+    out: &std::path::Path,
+    results: &[eval::CaseResult],
+    seed: u64,
+    cases: usize,
+    plots: bool,
+) -> Result<String> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let summary = eval::summarize(results);
+    let table = eval::format_table(&summary);
+    adr::error::write_atomic(&out.join("table.md"), table.as_bytes())
+        .context("writing table.md")?;
+    report::write_cases_csv(&out.join("cases.csv"), results).context("writing cases.csv")?;
+    report::write_summary_json(
+        &out.join("summary.json"),
+        &report::SummaryFile {
+            seed,
+            cases,
+            summary,
+        },
+    )
+    .context("writing summary.json")?;
+    if plots {
+        eval::plot::write_all(out, results).context("writing plots")?;
+    }
+    Ok(table)
+}
+
+fn run(args: RunArgs) -> Result<()> {
+    if let Some(t) = args.threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build_global()
+            .context("--threads")?;
+    }
+    let mut env = adr::env::EnvConfig::default();
+    if let Some(n) = args.debris {
+        env.n_debris = n;
+    }
+    env.validate("--debris ").context("environment")?;
+    let scenarios = args
+        .scenarios
+        .iter()
+        .map(|s| adr::env::Scenario::parse(s))
+        .collect::<adr::Result<Vec<_>>>()?;
+    let mut cases = match &args.fields {
+        Some(dir) => eval::csv_cases(dir, args.seed, env.re_km)
+            .with_context(|| format!("reading --fields {}", dir.display()))?,
+        None => eval::generated_cases(args.cases, args.seed),
+    };
+    let total_cases = cases.len();
+    if let Some(s) = &args.shard {
+        let (i, n) = parse_shard(s)?;
+        cases = eval::shard(cases, i, n)?;
+    }
+    let mcts = adr::mcts::MctsConfig {
+        simulations: args.mcts_simulations,
+        ..Default::default()
+    };
+    mcts.validate()?;
+    let mut planners: Vec<Box<dyn eval::PlannerFactory>> = Vec::new();
+    for (i, ck) in args.checkpoints.iter().enumerate() {
+        planners.push(
+            adr::ppo::agent::checkpoint_planner(ck, args.label.get(i).cloned())
+                .with_context(|| format!("loading checkpoint {}", ck.display()))?,
+        );
+    }
+    let names = if args.planners.is_empty() && args.checkpoints.is_empty() {
+        vec!["greedy-ratio".to_string(), "rollout".to_string()]
+    } else {
+        args.planners.clone()
+    };
+    for name in &names {
+        planners.push(adr::agents::planner_by_name(name.trim(), &mcts)?);
+    }
+    let spec = eval::EvalSpec {
+        env,
+        scenarios,
+        cases,
+        trace: args.trace.is_some(),
+    };
+    let jobs = (spec.scenarios.len() * spec.cases.len() * planners.len()) as u64;
+    let bar = indicatif::ProgressBar::new(jobs);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} cases [{elapsed_precise} < {eta_precise}]",
+        )
+        .expect("template"),
+    );
+    let ev = eval::evaluate(&spec, &planners, &|| bar.inc(1))?;
+    bar.finish_and_clear();
+    let table = write_outputs(
+        &args.out,
+        &ev.results,
+        args.seed,
+        total_cases,
+        !args.no_plots,
+    )?;
+    if let Some(t) = &args.trace {
+        report::write_trace_csv(t, &ev.traces)
+            .with_context(|| format!("writing trace {}", t.display()))?;
+        if !args.no_plots {
+            eval::plot::write_timelines(&args.out, &ev.traces).context("writing timeline plots")?;
+        }
+    }
+    println!("{table}");
+    println!(
+        "wrote {}/table.md, cases.csv, summary.json{}",
+        args.out.display(),
+        if args.no_plots { "" } else { " and plots" }
+    );
+    Ok(())
+}
+
+fn merge(dirs: &[PathBuf], out: &std::path::Path, plots: bool) -> Result<()> {
+    let mut all = Vec::new();
+    let mut meta: Option<report::SummaryFile> = None;
+    for d in dirs {
+        let p = d.join("cases.csv");
+        all.extend(report::read_cases_csv(&p).with_context(|| format!("reading {}", p.display()))?);
+        let j = d.join("summary.json");
+        let s: report::SummaryFile = serde_json::from_str(
+            &std::fs::read_to_string(&j).with_context(|| format!("reading {}", j.display()))?,
+        )
+        .with_context(|| format!("parsing {}", j.display()))?;
+        meta.get_or_insert(s);
+    }
+    let meta = meta.context("no shard directories given")?;
+    let merged = eval::merge_results(all);
+    let table = write_outputs(out, &merged, meta.seed, meta.cases, plots)?;
+    println!("{table}");
+    Ok(())
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let r = match cli.cmd {
+        Some(Cmd::Merge {
+            dirs,
+            out,
+            no_plots,
+        }) => merge(&dirs, &out, !no_plots),
+        None => run(cli.run),
+    };
+    if let Err(e) = r {
+        eprintln!("adr-eval: error: {e:#}");
+        std::process::exit(2);
+    }
+}

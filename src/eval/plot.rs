@@ -1,0 +1,383 @@
+//! Figures of an evaluation, as PNG and SVG (plotters): per scenario, the
+//! distribution of debris visited for each planner (box plot with the mean
+//! marked, like the study's figures 3–5); compute time per case per planner on a
+//! log axis (figure 6); and a mission timeline of one case per planner.
+
+use std::path::Path;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::eval::{CaseResult, TraceRow};
+
+static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
+
+fn init_font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
+    });
+}
+
+fn perr<E: std::fmt::Display>(e: E) -> Error {
+    Error::Other(format!("plot: {e}"))
+}
+
+const COLORS: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+];
+
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let pos = q * (sorted.len() - 1) as f64;
+    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+    sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
+}
+
+fn order<'a>(it: impl Iterator<Item = &'a str>) -> Vec<String> {
+    let mut v: Vec<String> = Vec::new();
+    for s in it {
+        if !v.iter().any(|x| x == s) {
+            v.push(s.to_string());
+        }
+    }
+    v
+}
+
+fn box_series<
+    DB: DrawingBackend,
+    Y: Ranged<ValueType = f64> + plotters::coord::ranged1d::ValueFormatter<f64>,
+>(
+    c: &mut ChartContext<'_, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, Y>>,
+    groups: &[(String, Vec<f64>)],
+    fmt_x: &dyn Fn(&f64) -> String,
+    y_label: &str,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    c.configure_mesh()
+        .x_labels(groups.len() * 2 + 1)
+        .x_label_formatter(&fmt_x)
+        .y_desc(y_label)
+        .disable_x_mesh()
+        .draw()
+        .map_err(perr)?;
+    for (i, (_, vals)) in groups.iter().enumerate() {
+        let mut v: Vec<f64> = vals.iter().copied().filter(|x| x.is_finite()).collect();
+        if v.is_empty() {
+            continue;
+        }
+        v.sort_by(f64::total_cmp);
+        let x = i as f64;
+        let col = COLORS[i % COLORS.len()];
+        let (q1, q2, q3) = (quantile(&v, 0.25), quantile(&v, 0.5), quantile(&v, 0.75));
+        let (mn, mx) = (v[0], v[v.len() - 1]);
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        c.draw_series(std::iter::once(Rectangle::new(
+            [(x - 0.3, q1), (x + 0.3, q3)],
+            col.mix(0.3).filled(),
+        )))
+        .map_err(perr)?;
+        c.draw_series(std::iter::once(Rectangle::new(
+            [(x - 0.3, q1), (x + 0.3, q3)],
+            col.stroke_width(2),
+        )))
+        .map_err(perr)?;
+        c.draw_series(std::iter::once(PathElement::new(
+            vec![(x - 0.3, q2), (x + 0.3, q2)],
+            BLACK.stroke_width(2),
+        )))
+        .map_err(perr)?;
+        for (a, b) in [(mn, q1), (q3, mx)] {
+            c.draw_series(std::iter::once(PathElement::new(
+                vec![(x, a), (x, b)],
+                col.stroke_width(1),
+            )))
+            .map_err(perr)?;
+        }
+        for w in [mn, mx] {
+            c.draw_series(std::iter::once(PathElement::new(
+                vec![(x - 0.12, w), (x + 0.12, w)],
+                col.stroke_width(1),
+            )))
+            .map_err(perr)?;
+        }
+        c.draw_series(std::iter::once(Cross::new(
+            (x, mean),
+            7,
+            RED.stroke_width(2),
+        )))
+        .map_err(perr)?;
+    }
+    Ok(())
+}
+
+/// Draw a box plot of `groups` (label, values) on `root`.
+fn draw_boxes<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    y_label: &str,
+    groups: &[(String, Vec<f64>)],
+    log_y: bool,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(perr)?;
+    let n = groups.len().max(1) as f64;
+    let all: Vec<f64> = groups
+        .iter()
+        .flat_map(|g| g.1.iter().copied())
+        .filter(|v| v.is_finite())
+        .collect();
+    let (mut lo, mut hi) = all
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    if !lo.is_finite() {
+        (lo, hi) = (0.0, 1.0);
+    }
+    let labels: Vec<String> = groups.iter().map(|g| g.0.clone()).collect();
+    let fmt_x = |x: &f64| {
+        let i = x.round();
+        if (x - i).abs() < 1e-6 && i >= 0.0 && (i as usize) < labels.len() {
+            labels[i as usize].clone()
+        } else {
+            String::new()
+        }
+    };
+    let mut chart = ChartBuilder::on(root);
+    chart
+        .caption(title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(50)
+        .y_label_area_size(70);
+    if log_y {
+        let lo = (lo * 0.5).max(1e-7);
+        let hi = hi * 2.0;
+        let mut c = chart
+            .build_cartesian_2d(-0.5..n - 0.5, (lo..hi).log_scale())
+            .map_err(perr)?;
+        box_series(&mut c, groups, &fmt_x, y_label)?;
+    } else {
+        let pad = ((hi - lo) * 0.1).max(1.0);
+        let mut c = chart
+            .build_cartesian_2d(-0.5..n - 0.5, (lo - pad).max(0.0)..hi + pad)
+            .map_err(perr)?;
+        box_series(&mut c, groups, &fmt_x, y_label)?;
+    }
+    root.present().map_err(perr)?;
+    Ok(())
+}
+
+macro_rules! draw_both {
+    ($dir:expr, $stem:expr, $size:expr, |$root:ident| $body:expr) => {{
+        init_font();
+        std::fs::create_dir_all($dir).map_err(|e| Error::io($dir, e))?;
+        {
+            let png = $dir.join(format!("{}.png", $stem));
+            let $root = BitMapBackend::new(&png, $size).into_drawing_area();
+            $body?;
+        }
+        {
+            let svg = $dir.join(format!("{}.svg", $stem));
+            let $root = SVGBackend::new(&svg, $size).into_drawing_area();
+            $body?;
+        }
+    }};
+}
+
+/// Write `visits_<scenario>.{png,svg}` for each scenario and `seconds_per_case.{png,svg}` under `dir/plots`.
+///
+/// # Errors
+/// I/O or drawing errors.
+pub fn write_all(dir: &Path, results: &[CaseResult]) -> Result<()> {
+    let pdir = dir.join("plots");
+    let scen = order(results.iter().map(|r| r.scenario.as_str()));
+    let plan = order(results.iter().map(|r| r.planner.as_str()));
+    for s in &scen {
+        let groups: Vec<(String, Vec<f64>)> = plan
+            .iter()
+            .map(|p| {
+                (
+                    p.clone(),
+                    results
+                        .iter()
+                        .filter(|r| &r.scenario == s && &r.planner == p)
+                        .map(|r| r.visits as f64)
+                        .collect(),
+                )
+            })
+            .collect();
+        let title = format!("Debris visited, {s} scenario (box: quartiles, x: mean)");
+        draw_both!(&pdir, format!("visits_{s}"), (960, 540), |root| draw_boxes(
+            &root,
+            &title,
+            "debris visited",
+            &groups,
+            false
+        ));
+    }
+    let groups: Vec<(String, Vec<f64>)> = plan
+        .iter()
+        .map(|p| {
+            (
+                p.clone(),
+                results
+                    .iter()
+                    .filter(|r| &r.planner == p)
+                    .map(|r| r.seconds.max(1e-7))
+                    .collect(),
+            )
+        })
+        .collect();
+    draw_both!(&pdir, "seconds_per_case", (960, 540), |root| draw_boxes(
+        &root,
+        "Compute time per case (all scenarios)",
+        "seconds per case (log)",
+        &groups,
+        true
+    ));
+    Ok(())
+}
+
+/// Draw one case's mission timeline: debris visited and Δv left over mission time, refuels marked.
+fn draw_timeline<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    series: &[(String, Vec<&TraceRow>)],
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(perr)?;
+    let (top, bottom) = root.split_vertically(root.dim_in_pixel().1 * 11 / 20);
+    let t_max = series
+        .iter()
+        .flat_map(|s| s.1.iter().map(|r| r.step.t_s / 3600.0))
+        .fold(1.0f64, f64::max);
+    let v_max = series
+        .iter()
+        .map(|s| s.1.iter().filter(|r| r.step.reward > 0.0).count())
+        .max()
+        .unwrap_or(1)
+        .max(1) as f64;
+    let dv_max = series
+        .iter()
+        .flat_map(|s| s.1.iter().map(|r| r.step.dv_left_m_s))
+        .fold(1.0f64, f64::max);
+    let mut c1 = ChartBuilder::on(&top)
+        .caption(title, ("sans-serif", 20))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..t_max * 1.02, 0.0..v_max + 1.0)
+        .map_err(perr)?;
+    c1.configure_mesh()
+        .y_desc("debris visited")
+        .draw()
+        .map_err(perr)?;
+    let mut c2 = ChartBuilder::on(&bottom)
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(0.0..t_max * 1.02, 0.0..dv_max * 1.05)
+        .map_err(perr)?;
+    c2.configure_mesh()
+        .x_desc("mission time (h)")
+        .y_desc("Δv left (m/s)")
+        .draw()
+        .map_err(perr)?;
+    for (i, (label, rows)) in series.iter().enumerate() {
+        let col = COLORS[i % COLORS.len()];
+        let mut pts = vec![(0.0, 0.0)];
+        let mut dv = vec![];
+        let mut visits = 0.0;
+        for r in rows {
+            let t = r.step.t_s / 3600.0;
+            pts.push((t, visits));
+            if r.step.reward > 0.0 {
+                visits += 1.0;
+            }
+            pts.push((t, visits));
+            dv.push((t, r.step.dv_left_m_s));
+        }
+        c1.draw_series(LineSeries::new(pts, col.stroke_width(2)))
+            .map_err(perr)?
+            .label(label.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2)));
+        c2.draw_series(LineSeries::new(dv.clone(), col.stroke_width(2)))
+            .map_err(perr)?;
+        let refuels: Vec<(f64, f64)> = rows
+            .iter()
+            .filter(|r| r.step.reward < 0.0)
+            .map(|r| (r.step.t_s / 3600.0, r.step.dv_left_m_s))
+            .collect();
+        c2.draw_series(
+            refuels
+                .into_iter()
+                .map(|p| TriangleMarker::new(p, 8, col.filled())),
+        )
+        .map_err(perr)?;
+    }
+    c1.configure_series_labels()
+        .border_style(BLACK)
+        .background_style(WHITE.mix(0.8))
+        .position(SeriesLabelPosition::UpperLeft)
+        .draw()
+        .map_err(perr)?;
+    root.present().map_err(perr)?;
+    Ok(())
+}
+
+/// Write `timeline_<scenario>_<case>.{png,svg}` for the first case of each scenario in the trace.
+///
+/// # Errors
+/// I/O or drawing errors.
+pub fn write_timelines(dir: &Path, traces: &[TraceRow]) -> Result<()> {
+    let pdir = dir.join("plots");
+    for s in order(traces.iter().map(|r| r.scenario.as_str())) {
+        let Some(case) = traces
+            .iter()
+            .find(|r| r.scenario == s)
+            .map(|r| r.case.clone())
+        else {
+            continue;
+        };
+        let plan = order(
+            traces
+                .iter()
+                .filter(|r| r.scenario == s)
+                .map(|r| r.planner.as_str()),
+        );
+        let series: Vec<(String, Vec<&TraceRow>)> = plan
+            .iter()
+            .map(|p| {
+                (
+                    p.clone(),
+                    traces
+                        .iter()
+                        .filter(|r| r.scenario == s && r.case == case && &r.planner == p)
+                        .collect(),
+                )
+            })
+            .collect();
+        let title = format!("Mission timeline, {s}, {case} (triangles: refuels)");
+        draw_both!(&pdir, format!("timeline_{s}_{case}"), (960, 640), |root| {
+            draw_timeline(&root, &title, &series)
+        });
+    }
+    Ok(())
+}

@@ -1,0 +1,335 @@
+//! Summaries, the study's table, and the CSV / JSON files of an evaluation.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result, write_atomic};
+use crate::eval::{CaseResult, TraceRow};
+
+/// Statistics of one (scenario, planner) cell.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SummaryRow {
+    /// Scenario name.
+    pub scenario: String,
+    /// Planner label.
+    pub planner: String,
+    /// Number of cases.
+    pub cases: usize,
+    /// Fewest debris visited.
+    pub visits_min: usize,
+    /// Most debris visited.
+    pub visits_max: usize,
+    /// Mean debris visited.
+    pub visits_mean: f64,
+    /// Population standard deviation of debris visited (ddof = 0, as numpy's default).
+    pub visits_std: f64,
+    /// Mean refuels.
+    pub refuels_mean: f64,
+    /// Mean Δv used, m/s.
+    pub dv_used_mean_m_s: f64,
+    /// Mean mission time used, h.
+    pub time_used_mean_h: f64,
+    /// Mean wall seconds per case.
+    pub seconds_mean: f64,
+    /// Median wall seconds per case.
+    pub seconds_median: f64,
+    /// Cases where the planner played a masked action (must be 0).
+    pub invalid_actions: usize,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Items in order of first appearance.
+fn first_seen<'a>(it: impl Iterator<Item = &'a str>) -> Vec<String> {
+    let mut v: Vec<String> = Vec::new();
+    for s in it {
+        if !v.iter().any(|x| x == s) {
+            v.push(s.to_string());
+        }
+    }
+    v
+}
+
+/// One row per (scenario, planner), scenarios and planners in order of first appearance.
+pub fn summarize(results: &[CaseResult]) -> Vec<SummaryRow> {
+    let scen = first_seen(results.iter().map(|r| r.scenario.as_str()));
+    let plan = first_seen(results.iter().map(|r| r.planner.as_str()));
+    let mut rows = Vec::new();
+    for s in &scen {
+        for p in &plan {
+            let cell: Vec<&CaseResult> = results
+                .iter()
+                .filter(|r| &r.scenario == s && &r.planner == p)
+                .collect();
+            if cell.is_empty() {
+                continue;
+            }
+            let n = cell.len() as f64;
+            let mean = |f: &dyn Fn(&CaseResult) -> f64| cell.iter().map(|r| f(r)).sum::<f64>() / n;
+            let vm = mean(&|r| r.visits as f64);
+            let var = mean(&|r| (r.visits as f64 - vm).powi(2));
+            rows.push(SummaryRow {
+                scenario: s.clone(),
+                planner: p.clone(),
+                cases: cell.len(),
+                visits_min: cell.iter().map(|r| r.visits).min().unwrap_or(0),
+                visits_max: cell.iter().map(|r| r.visits).max().unwrap_or(0),
+                visits_mean: vm,
+                visits_std: var.sqrt(),
+                refuels_mean: mean(&|r| r.refuels as f64),
+                dv_used_mean_m_s: mean(&|r| r.dv_used_m_s),
+                time_used_mean_h: mean(&|r| r.time_used_h),
+                seconds_mean: mean(&|r| r.seconds),
+                seconds_median: median(cell.iter().map(|r| r.seconds).collect()),
+                invalid_actions: cell.iter().filter(|r| r.invalid_action).count(),
+            });
+        }
+    }
+    rows
+}
+
+fn fmt_secs(s: f64) -> String {
+    if s >= 1.0 {
+        format!("{s:.2}")
+    } else if s >= 1e-3 {
+        format!("{:.2} ms", s * 1e3)
+    } else {
+        format!("{:.0} µs", s * 1e6)
+    }
+}
+
+/// The study's table as Markdown: per scenario and planner, debris visited (min, max, mean ± std),
+/// refuels, Δv and time used, and wall seconds per case.
+pub fn format_table(rows: &[SummaryRow]) -> String {
+    let mut s = String::from(
+        "| scenario | planner | cases | min | max | mean ± std | refuels | Δv used (m/s) | time used (h) | s/case mean | s/case median |\n\
+         |---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
+    for r in rows {
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {:.2} ± {:.2} | {:.2} | {:.0} | {:.1} | {} | {} |\n",
+            r.scenario,
+            r.planner,
+            r.cases,
+            r.visits_min,
+            r.visits_max,
+            r.visits_mean,
+            r.visits_std,
+            r.refuels_mean,
+            r.dv_used_mean_m_s,
+            r.time_used_mean_h,
+            fmt_secs(r.seconds_mean),
+            fmt_secs(r.seconds_median),
+        ));
+    }
+    if rows.iter().any(|r| r.invalid_actions > 0) {
+        s.push_str("\nWARNING: some planners played masked actions (column `invalid_action` in cases.csv).\n");
+    }
+    s
+}
+
+/// Columns of `cases.csv`, in order.
+pub const CASE_COLUMNS: [&str; 12] = [
+    "scenario",
+    "planner",
+    "case_index",
+    "case",
+    "visits",
+    "refuels",
+    "reward",
+    "steps",
+    "dv_used_m_s",
+    "time_used_h",
+    "invalid_action",
+    "seconds",
+];
+
+/// Columns of the trace CSV, in order.
+pub const TRACE_COLUMNS: [&str; 12] = [
+    "scenario",
+    "case",
+    "planner",
+    "step",
+    "action",
+    "dv_m_s",
+    "dt_s",
+    "t_s",
+    "dv_left_m_s",
+    "h_coe_km",
+    "plane_mode",
+    "reward",
+];
+
+fn csv_bytes<T: Serialize>(rows: &[T], header: &[&str]) -> Result<Vec<u8>> {
+    let mut w = csv::WriterBuilder::new()
+        .has_headers(false)
+        .from_writer(Vec::new());
+    w.write_record(header)
+        .map_err(|e| Error::Other(e.to_string()))?;
+    for r in rows {
+        w.serialize(r).map_err(|e| Error::Other(e.to_string()))?;
+    }
+    w.into_inner().map_err(|e| Error::Other(e.to_string()))
+}
+
+/// Write per-case results as CSV (columns [`CASE_COLUMNS`]).
+///
+/// # Errors
+/// I/O.
+pub fn write_cases_csv(path: &Path, results: &[CaseResult]) -> Result<()> {
+    write_atomic(path, &csv_bytes(results, &CASE_COLUMNS)?)
+}
+
+/// Read a `cases.csv` written by [`write_cases_csv`].
+///
+/// # Errors
+/// I/O or a malformed row (with its line).
+pub fn read_cases_csv(path: &Path) -> Result<Vec<CaseResult>> {
+    let mut r = csv::Reader::from_path(path)
+        .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
+    let hdr: Vec<String> = r
+        .headers()
+        .map_err(|e| Error::Other(e.to_string()))?
+        .iter()
+        .map(String::from)
+        .collect();
+    if hdr != CASE_COLUMNS {
+        return Err(Error::FieldCsv {
+            path: path.into(),
+            line: 1,
+            message: format!("expected columns {}", CASE_COLUMNS.join(",")),
+        });
+    }
+    r.deserialize()
+        .enumerate()
+        .map(|(i, row)| {
+            row.map_err(|e| Error::FieldCsv {
+                path: path.into(),
+                line: i + 2,
+                message: e.to_string(),
+            })
+        })
+        .collect()
+}
+
+/// Write a trace as CSV (columns [`TRACE_COLUMNS`]).
+///
+/// # Errors
+/// I/O.
+pub fn write_trace_csv(path: &Path, rows: &[TraceRow]) -> Result<()> {
+    let mut w = csv::WriterBuilder::new().from_writer(Vec::new());
+    w.write_record(TRACE_COLUMNS)
+        .map_err(|e| Error::Other(e.to_string()))?;
+    for r in rows {
+        let s = &r.step;
+        w.write_record([
+            r.scenario.clone(),
+            r.case.clone(),
+            r.planner.clone(),
+            s.step.to_string(),
+            s.action.to_string(),
+            s.dv_m_s.to_string(),
+            s.dt_s.to_string(),
+            s.t_s.to_string(),
+            s.dv_left_m_s.to_string(),
+            s.h_coe_km.to_string(),
+            s.plane_mode.as_str().to_string(),
+            s.reward.to_string(),
+        ])
+        .map_err(|e| Error::Other(e.to_string()))?;
+    }
+    write_atomic(
+        path,
+        &w.into_inner().map_err(|e| Error::Other(e.to_string()))?,
+    )
+}
+
+/// The JSON summary: metadata plus the rows.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct SummaryFile {
+    /// Base seed of the cases.
+    pub seed: u64,
+    /// Number of cases per scenario (before sharding).
+    pub cases: usize,
+    /// The rows.
+    pub summary: Vec<SummaryRow>,
+}
+
+/// Write the JSON summary.
+///
+/// # Errors
+/// I/O.
+pub fn write_summary_json(path: &Path, s: &SummaryFile) -> Result<()> {
+    let text = serde_json::to_string_pretty(s).map_err(|e| Error::Other(e.to_string()))?;
+    write_atomic(path, text.as_bytes())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn r(s: &str, p: &str, i: usize, v: usize, sec: f64) -> CaseResult {
+        CaseResult {
+            scenario: s.into(),
+            planner: p.into(),
+            case_index: i,
+            case: format!("case-{i}"),
+            visits: v,
+            refuels: 1,
+            reward: v as f64 - 0.5,
+            steps: v + 1,
+            dv_used_m_s: 100.0,
+            time_used_h: 10.0,
+            invalid_action: false,
+            seconds: sec,
+        }
+    }
+
+    #[test]
+    fn summary_statistics_by_hand() {
+        let rs = vec![
+            r("nominal", "a", 0, 10, 1.0),
+            r("nominal", "a", 1, 14, 3.0),
+            r("nominal", "a", 2, 12, 2.0),
+            r("nominal", "b", 0, 5, 0.5),
+        ];
+        let s = summarize(&rs);
+        assert_eq!(s.len(), 2);
+        assert_eq!((s[0].visits_min, s[0].visits_max), (10, 14));
+        assert!((s[0].visits_mean - 12.0).abs() < 1e-12);
+        assert!((s[0].visits_std - (8.0f64 / 3.0).sqrt()).abs() < 1e-12);
+        assert_eq!(s[0].seconds_median, 2.0);
+        assert_eq!(s[1].planner, "b");
+        let t = format_table(&s);
+        assert!(
+            t.contains("| nominal | a | 3 | 10 | 14 | 12.00 ± 1.63 |"),
+            "{t}"
+        );
+    }
+
+    #[test]
+    fn cases_csv_round_trips_exactly() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("cases.csv");
+        let rs = vec![
+            r("nominal", "a", 0, 10, 0.1234567890123),
+            r("fuel", "b,c", 3, 2, 1e-7),
+        ];
+        write_cases_csv(&p, &rs).unwrap();
+        let text = std::fs::read_to_string(&p).unwrap();
+        assert!(text.starts_with(&CASE_COLUMNS.join(",")));
+        assert_eq!(read_cases_csv(&p).unwrap(), rs);
+    }
+}

@@ -1,0 +1,2 @@
+//! MaskablePPO on burn (placeholder while the module is written).
+pub mod agent;
