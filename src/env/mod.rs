@@ -20,7 +20,7 @@ use rand_chacha::ChaCha8Rng;
 pub use config::{EnvConfig, Mission, Physics, Randomization, Scenario};
 pub use field::{DebrisField, case_seed};
 pub use transfer::{FieldTables, PlaneMode, Transfer};
-pub use vec_env::{EpisodeStats, VecEnv};
+pub use vec_env::{EpisodeStats, VecEnv, VecEnvSnapshot};
 
 use crate::error::Result;
 use crate::orbit::{DAY_S, DEG};
@@ -466,6 +466,123 @@ pub fn draw_episode<R: Rng + ?Sized>(cfg: &EnvConfig, rng: &mut R) -> (Mission, 
         cfg.mission()
     };
     (mission, DebrisField::sample(rng, cfg))
+}
+
+/// Serializable state of a seedable RNG: seed, stream and word position (exact).
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct RngState {
+    /// The 32-byte seed, hex.
+    pub seed: String,
+    /// Stream id.
+    pub stream: u64,
+    /// Word position, decimal (a u128).
+    pub word_pos: String,
+}
+
+impl RngState {
+    /// Capture `rng`.
+    pub fn capture(rng: &ChaCha8Rng) -> Self {
+        RngState {
+            seed: rng.get_seed().iter().map(|b| format!("{b:02x}")).collect(),
+            stream: rng.get_stream(),
+            word_pos: rng.get_word_pos().to_string(),
+        }
+    }
+
+    /// Rebuild the RNG.
+    ///
+    /// # Errors
+    /// [`crate::Error::Other`] if the strings are malformed.
+    pub fn restore(&self) -> Result<ChaCha8Rng> {
+        let bad = || crate::Error::Other("malformed RNG state".into());
+        if self.seed.len() != 64 {
+            return Err(bad());
+        }
+        let mut seed = [0u8; 32];
+        for (i, b) in seed.iter_mut().enumerate() {
+            *b = u8::from_str_radix(&self.seed[2 * i..2 * i + 2], 16).map_err(|_| bad())?;
+        }
+        let mut rng = ChaCha8Rng::from_seed(seed);
+        rng.set_stream(self.stream);
+        rng.set_word_pos(self.word_pos.parse::<u128>().map_err(|_| bad())?);
+        Ok(rng)
+    }
+}
+
+/// Everything needed to rebuild an [`AdrEnv`] exactly (for resumable training).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct EnvSnapshot {
+    /// Mission.
+    pub mission: Mission,
+    /// Debris orbits.
+    pub debris: Vec<crate::orbit::CircularOrbit>,
+    /// Current object.
+    pub at: usize,
+    /// Time, s.
+    pub t: f64,
+    /// Δv left, km/s.
+    pub dv_rem: f64,
+    /// Visited flags.
+    pub visited: Vec<bool>,
+    /// Visits since refuel.
+    pub since_refuel: usize,
+    /// Refuels.
+    pub n_refuel: usize,
+    /// Steps.
+    pub steps: usize,
+    /// Done flag.
+    pub done: bool,
+    /// Reset RNG.
+    pub rng: RngState,
+}
+
+impl AdrEnv {
+    /// Capture the full state.
+    pub fn snapshot(&self) -> EnvSnapshot {
+        EnvSnapshot {
+            mission: self.mission,
+            debris: self.tables.objects[..self.cfg.n_debris]
+                .iter()
+                .map(|o| o.orbit)
+                .collect(),
+            at: self.at,
+            t: self.t,
+            dv_rem: self.dv_rem,
+            visited: self.visited.clone(),
+            since_refuel: self.since_refuel,
+            n_refuel: self.n_refuel,
+            steps: self.steps,
+            done: self.done,
+            rng: RngState::capture(&self.rng),
+        }
+    }
+
+    /// Restore a state captured by [`snapshot`](Self::snapshot) from an env of the same config.
+    ///
+    /// # Errors
+    /// [`crate::Error::Other`] if the snapshot does not fit this env's debris count.
+    pub fn restore(&mut self, s: &EnvSnapshot) -> Result<()> {
+        let n = self.cfg.n_debris;
+        if s.debris.len() != n || s.visited.len() != n || s.at > n {
+            return Err(crate::Error::Other(
+                "environment snapshot does not match n_debris".into(),
+            ));
+        }
+        self.mission = s.mission;
+        self.tables = Arc::new(FieldTables::new(self.tables.phys.clone(), &s.debris));
+        self.at = s.at;
+        self.t = s.t;
+        self.dv_rem = s.dv_rem;
+        self.visited.clone_from(&s.visited);
+        self.n_visited = s.visited.iter().filter(|&&v| v).count();
+        self.since_refuel = s.since_refuel;
+        self.n_refuel = s.n_refuel;
+        self.steps = s.steps;
+        self.done = s.done;
+        self.rng = s.rng.restore()?;
+        self.refresh();
+        Ok(())
+    }
 }
 
 #[cfg(test)]

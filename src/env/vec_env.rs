@@ -38,6 +38,17 @@ pub struct EpisodeStats {
     pub refuels: usize,
 }
 
+/// Serializable state of a [`VecEnv`].
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct VecEnvSnapshot {
+    /// Per environment.
+    pub envs: Vec<crate::env::EnvSnapshot>,
+    /// Running episode rewards.
+    pub ep_reward: Vec<f64>,
+    /// Running episode lengths.
+    pub ep_len: Vec<usize>,
+}
+
 /// A batch of [`AdrEnv`]s with flat buffers.
 #[derive(Clone, Debug)]
 pub struct VecEnv {
@@ -171,6 +182,38 @@ impl VecEnv {
             )
             .collect();
         self.finished.extend(results.into_iter().flatten());
+    }
+
+    /// Capture every environment's state and the running episode sums.
+    pub fn snapshot(&self) -> VecEnvSnapshot {
+        VecEnvSnapshot {
+            envs: self.envs.iter().map(|e| e.snapshot()).collect(),
+            ep_reward: self.ep_reward.clone(),
+            ep_len: self.ep_len.clone(),
+        }
+    }
+
+    /// Restore a [`snapshot`](Self::snapshot) taken from a vec env of the same config and size.
+    ///
+    /// # Errors
+    /// [`crate::Error::Other`] if sizes differ.
+    pub fn restore(&mut self, s: &VecEnvSnapshot) -> Result<()> {
+        if s.envs.len() != self.envs.len() {
+            return Err(crate::Error::Other(format!(
+                "snapshot has {} environments, run has {}",
+                s.envs.len(),
+                self.envs.len()
+            )));
+        }
+        let (os, na) = (self.obs_size, self.n_actions);
+        for (i, (e, snap)) in self.envs.iter_mut().zip(&s.envs).enumerate() {
+            e.restore(snap)?;
+            e.write_observation(&mut self.obs[i * os..(i + 1) * os]);
+            self.masks[i * na..(i + 1) * na].copy_from_slice(e.action_masks());
+        }
+        self.ep_reward.clone_from(&s.ep_reward);
+        self.ep_len.clone_from(&s.ep_len);
+        Ok(())
     }
 
     /// Episodes finished since the last call, in environment order within each step.

@@ -1,15 +1,115 @@
-//! A checkpoint as a planner.
+//! A PPO checkpoint as a [`Planner`]: deterministic (argmax) and masked.
+
 use std::path::Path;
-/// Load a checkpoint as a planner factory.
+
+use burn::tensor::{Device, Tensor, TensorData};
+
+use crate::env::{AdrEnv, EnvConfig};
+use crate::error::Result;
+use crate::eval::PlannerFactory;
+use crate::planner::Planner;
+use crate::ppo::checkpoint::{self, Meta};
+use crate::ppo::dist::argmax_row;
+use crate::ppo::model::ActorCritic;
+
+/// Acts with the most probable valid action of a network.
+#[derive(Debug)]
+pub struct PpoPlanner {
+    model: ActorCritic,
+    device: Device,
+    obs: Vec<f32>,
+}
+
+impl PpoPlanner {
+    /// A planner over `model` (non-autodiff) on `device`.
+    pub fn new(model: ActorCritic, device: Device) -> Self {
+        PpoPlanner {
+            model,
+            device,
+            obs: Vec::new(),
+        }
+    }
+
+    /// The network's logits for `env`'s observation.
+    pub fn logits(&mut self, env: &AdrEnv) -> Vec<f32> {
+        self.obs.resize(env.obs_size(), 0.0);
+        env.write_observation(&mut self.obs);
+        let x = Tensor::<2>::from_data(
+            TensorData::new(self.obs.clone(), [1, env.obs_size()]),
+            &self.device,
+        );
+        self.model
+            .forward(x)
+            .0
+            .into_data()
+            .try_to_vec::<f32>()
+            .expect("f32 logits")
+    }
+}
+
+impl Planner for PpoPlanner {
+    fn act(&mut self, env: &AdrEnv) -> Option<usize> {
+        if !env.action_masks().iter().any(|&m| m) {
+            return None;
+        }
+        let logits = self.logits(env);
+        Some(argmax_row(&logits, env.action_masks()))
+    }
+}
+
+/// A loaded checkpoint that builds [`PpoPlanner`]s.
+pub struct CheckpointFactory {
+    label: String,
+    model: ActorCritic,
+    meta: Meta,
+    device: Device,
+}
+
+impl PlannerFactory for CheckpointFactory {
+    fn label(&self) -> String {
+        self.label.clone()
+    }
+    fn build(&self) -> Box<dyn Planner> {
+        Box::new(PpoPlanner::new(self.model.clone(), self.device.clone()))
+    }
+    fn check(&self, cfg: &EnvConfig) -> Result<()> {
+        self.model
+            .check_debris(cfg.n_debris)
+            .map_err(|e| crate::Error::Checkpoint {
+                path: self.label.clone().into(),
+                message: e.to_string(),
+            })?;
+        let _ = &self.meta;
+        Ok(())
+    }
+}
+
+/// Load the checkpoint at `path` (a checkpoint directory or a run directory) as a planner factory,
+/// labelled `label` or by the run directory's name.
 ///
 /// # Errors
-/// Always, for now.
-pub fn checkpoint_planner(
-    path: &Path,
-    _label: Option<String>,
-) -> crate::Result<Box<dyn crate::eval::PlannerFactory>> {
-    Err(crate::Error::Checkpoint {
-        path: path.into(),
-        message: "PPO not built yet".into(),
-    })
+/// [`crate::Error::Checkpoint`] for a missing, corrupt or mismatched checkpoint.
+pub fn checkpoint_planner(path: &Path, label: Option<String>) -> Result<Box<dyn PlannerFactory>> {
+    let dir = checkpoint::resolve(path)?;
+    let device = crate::ppo::default_device();
+    let (model, meta) = checkpoint::load_model(&dir, &device)?;
+    let label = label.unwrap_or_else(|| {
+        let p = if matches!(
+            dir.file_name().and_then(|s| s.to_str()),
+            Some("best" | "latest")
+        ) {
+            dir.parent().unwrap_or(&dir)
+        } else {
+            &dir
+        };
+        p.file_name()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "ppo".into())
+    });
+    Ok(Box::new(CheckpointFactory {
+        label,
+        model,
+        meta,
+        device,
+    }))
 }

@@ -1,2 +1,71 @@
-//! MaskablePPO on burn (placeholder while the module is written).
+//! MaskablePPO on burn 0.22: the only module that imports burn.
+//!
+//! Reads like the single-file reference (sb3-contrib's `ppo_mask.py`): anneal
+//! the learning rate, collect a rollout on the vectorized env with the
+//! non-autodiff copy of the model, GAE, epochs over shuffled minibatches with a
+//! KL early stop, log. See [`train::train`].
+
 pub mod agent;
+pub mod checkpoint;
+pub mod config;
+pub mod dist;
+pub mod gae;
+pub mod model;
+pub mod train;
+pub mod update;
+
+pub use config::{BackendKind, LrSchedule, PolicyConfig, PolicyKind, PpoConfig, TrainConfig};
+pub use model::ActorCritic;
+
+use burn::tensor::Device;
+
+use crate::error::{Error, Result};
+
+/// The default device: flex (pure-Rust CPU) when built with it, else the first enabled backend.
+pub fn default_device() -> Device {
+    #[cfg(feature = "flex")]
+    {
+        Device::flex()
+    }
+    #[cfg(not(feature = "flex"))]
+    {
+        Device::default()
+    }
+}
+
+/// The device of `kind`.
+///
+/// # Errors
+/// [`Error::Config`] when that backend's cargo feature is not compiled in.
+#[allow(unreachable_code)]
+pub fn device(kind: BackendKind) -> Result<Device> {
+    let missing = |f: &str| {
+        Error::config(
+            "backend",
+            format!("this build has no `{f}` backend; rebuild with `--features {f}`"),
+        )
+    };
+    match kind {
+        BackendKind::Flex => {
+            #[cfg(feature = "flex")]
+            return Ok(Device::flex());
+            Err(missing("flex"))
+        }
+        BackendKind::Ndarray => {
+            #[cfg(feature = "ndarray")]
+            #[allow(deprecated)]
+            return Ok(Device::ndarray());
+            Err(missing("ndarray"))
+        }
+        BackendKind::Cuda => {
+            #[cfg(feature = "cuda")]
+            return Ok(Device::cuda(0));
+            Err(missing("cuda"))
+        }
+        BackendKind::Wgpu => {
+            #[cfg(feature = "wgpu")]
+            return Ok(Device::wgpu(Default::default()));
+            Err(missing("wgpu"))
+        }
+    }
+}

@@ -1,0 +1,391 @@
+//! PPO hyperparameters (Stable-Baselines3's names and defaults), the policy
+//! network's settings, and the training run config that composes them.
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+use crate::env::{EnvConfig, Scenario};
+use crate::error::{Error, Result};
+
+/// Learning-rate schedule over the run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum LrSchedule {
+    /// `learning_rate` throughout.
+    #[default]
+    Constant,
+    /// From `learning_rate` down to 0 at the end (SB3's `linear_schedule`).
+    Linear,
+}
+
+/// MaskablePPO hyperparameters. Defaults are SB3's.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PpoConfig {
+    /// Adam learning rate.
+    pub learning_rate: f64,
+    /// Schedule of the learning rate.
+    pub lr_schedule: LrSchedule,
+    /// Steps per environment per rollout.
+    pub n_steps: usize,
+    /// Parallel environments.
+    pub n_envs: usize,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Passes over each rollout.
+    pub n_epochs: usize,
+    /// Discount.
+    pub gamma: f64,
+    /// GAE λ.
+    pub gae_lambda: f64,
+    /// Policy clip range.
+    pub clip_range: f64,
+    /// Value clip range (None: no value clipping).
+    pub clip_range_vf: Option<f64>,
+    /// Normalise advantages per minibatch.
+    pub normalize_advantage: bool,
+    /// Entropy coefficient.
+    pub ent_coef: f64,
+    /// Value-loss coefficient.
+    pub vf_coef: f64,
+    /// Global gradient-norm clip.
+    pub max_grad_norm: f64,
+    /// Stop the epochs of an update when approx KL exceeds 1.5 × this.
+    pub target_kl: Option<f64>,
+    /// Adam ε.
+    pub adam_eps: f64,
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        PpoConfig {
+            learning_rate: 3e-4,
+            lr_schedule: LrSchedule::Constant,
+            n_steps: 2048,
+            n_envs: 1,
+            batch_size: 64,
+            n_epochs: 10,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            clip_range: 0.2,
+            clip_range_vf: None,
+            normalize_advantage: true,
+            ent_coef: 0.0,
+            vf_coef: 0.5,
+            max_grad_norm: 0.5,
+            target_kl: None,
+            adam_eps: 1e-5,
+        }
+    }
+}
+
+/// Hidden-layer activation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Activation {
+    /// tanh (SB3's default for PPO).
+    #[default]
+    Tanh,
+    /// ReLU.
+    Relu,
+}
+
+/// Which policy architecture.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum PolicyKind {
+    /// Two separate MLPs over the flat observation (the study's).
+    #[default]
+    Mlp,
+    /// One shared MLP scoring every object row (any number of debris).
+    Objectwise,
+}
+
+/// Policy network settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PolicyConfig {
+    /// Architecture.
+    pub kind: PolicyKind,
+    /// Hidden layer sizes of the MLP policy and value networks.
+    pub hidden: Vec<usize>,
+    /// Activation.
+    pub activation: Activation,
+    /// Hidden sizes of the object-wise shared scorer.
+    pub object_hidden: Vec<usize>,
+    /// Hidden sizes of the object-wise value head.
+    pub value_hidden: Vec<usize>,
+}
+
+impl Default for PolicyConfig {
+    fn default() -> Self {
+        PolicyConfig {
+            kind: PolicyKind::Mlp,
+            hidden: vec![256, 256],
+            activation: Activation::Tanh,
+            object_hidden: vec![64, 64],
+            value_hidden: vec![128, 128],
+        }
+    }
+}
+
+/// Compute backend for training.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum BackendKind {
+    /// burn's pure-Rust CPU backend (default).
+    #[default]
+    Flex,
+    /// burn-ndarray (deprecated; cargo feature `ndarray`).
+    Ndarray,
+    /// CUDA (cargo feature `cuda`).
+    Cuda,
+    /// wgpu (cargo feature `wgpu`).
+    Wgpu,
+}
+
+/// A training run: composes the env, PPO and policy configs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Environment (scenario, randomisation, constants).
+    pub env: EnvConfig,
+    /// PPO hyperparameters.
+    pub ppo: PpoConfig,
+    /// Policy network.
+    pub policy: PolicyConfig,
+    /// Seed of everything (network init, environments, sampling).
+    pub seed: u64,
+    /// Environment steps to train for.
+    pub total_steps: u64,
+    /// Run directory (checkpoints, logs, resolved config).
+    pub run_dir: PathBuf,
+    /// Write `latest` every this many steps (rounded up to whole iterations).
+    pub checkpoint_every: u64,
+    /// Evaluate (and maybe update `best`) every this many steps; 0 = only at the end.
+    pub eval_every: u64,
+    /// Held-out evaluation fields per scenario.
+    pub eval_episodes: usize,
+    /// Scenarios of the held-out evaluation.
+    pub eval_scenarios: Vec<Scenario>,
+    /// Backend.
+    pub backend: BackendKind,
+}
+
+/// First seed of the held-out evaluation fields used to choose `best`. `adr-eval`'s cases use
+/// seeds `--seed + k` (default 1000 + k); this range (2⁴⁰ + k) is disjoint from any practical one.
+pub const EVAL_SEED_BASE: u64 = 1 << 40;
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            env: EnvConfig::default(),
+            ppo: PpoConfig::default(),
+            policy: PolicyConfig::default(),
+            seed: 0,
+            total_steps: 1_000_000,
+            run_dir: PathBuf::from("runs/nominal"),
+            checkpoint_every: 100_000,
+            eval_every: 50_000,
+            eval_episodes: 32,
+            eval_scenarios: vec![Scenario::Nominal],
+            backend: BackendKind::Flex,
+        }
+    }
+}
+
+/// Counts derived by [`TrainConfig::validate`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Derived {
+    /// n_steps × n_envs.
+    pub rollout_size: usize,
+    /// Minibatches per epoch (the last may be smaller).
+    pub minibatches: usize,
+    /// Iterations to reach total_steps.
+    pub iterations: u64,
+}
+
+impl TrainConfig {
+    /// Parse a TOML file's text.
+    ///
+    /// # Errors
+    /// [`Error::Toml`] naming the key and line of a syntax error, unknown key or wrong type.
+    pub fn from_toml(text: &str, path: &std::path::Path) -> Result<Self> {
+        toml::from_str(text).map_err(|e| Error::Toml {
+            path: path.into(),
+            message: e.to_string(),
+        })
+    }
+
+    /// Check every field and derive the batch counts.
+    ///
+    /// # Errors
+    /// [`Error::Config`] naming the first bad field.
+    pub fn validate(&self) -> Result<Derived> {
+        self.env.validate("env.")?;
+        let p = &self.ppo;
+        let pos = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(Error::config(
+                    format!("ppo.{name}"),
+                    format!("must be positive, got {v}"),
+                ))
+            }
+        };
+        pos("learning_rate", p.learning_rate)?;
+        pos("adam_eps", p.adam_eps)?;
+        pos("clip_range", p.clip_range)?;
+        pos("max_grad_norm", p.max_grad_norm)?;
+        if let Some(v) = p.clip_range_vf {
+            pos("clip_range_vf", v)?;
+        }
+        if let Some(v) = p.target_kl {
+            pos("target_kl", v)?;
+        }
+        for (name, v) in [
+            ("n_steps", p.n_steps),
+            ("n_envs", p.n_envs),
+            ("batch_size", p.batch_size),
+            ("n_epochs", p.n_epochs),
+        ] {
+            if v == 0 {
+                return Err(Error::config(format!("ppo.{name}"), "must be at least 1"));
+            }
+        }
+        if !(0.0..=1.0).contains(&p.gamma) {
+            return Err(Error::config("ppo.gamma", "must lie in [0, 1]"));
+        }
+        if !(0.0..=1.0).contains(&p.gae_lambda) {
+            return Err(Error::config("ppo.gae_lambda", "must lie in [0, 1]"));
+        }
+        if !(p.ent_coef >= 0.0 && p.vf_coef >= 0.0) {
+            return Err(Error::config(
+                "ppo.ent_coef",
+                "ent_coef and vf_coef must be >= 0",
+            ));
+        }
+        let rollout = p.n_steps * p.n_envs;
+        if p.batch_size > rollout {
+            return Err(Error::config(
+                "ppo.batch_size",
+                format!("{} exceeds n_steps × n_envs = {rollout}", p.batch_size),
+            ));
+        }
+        if p.normalize_advantage && p.batch_size < 2 {
+            return Err(Error::config(
+                "ppo.batch_size",
+                "must be >= 2 when normalize_advantage is on",
+            ));
+        }
+        if self.policy.hidden.is_empty() || self.policy.hidden.contains(&0) {
+            return Err(Error::config(
+                "policy.hidden",
+                "needs at least one layer, all sizes > 0",
+            ));
+        }
+        if self.policy.object_hidden.is_empty() || self.policy.object_hidden.contains(&0) {
+            return Err(Error::config(
+                "policy.object_hidden",
+                "needs at least one layer, all sizes > 0",
+            ));
+        }
+        if self.policy.value_hidden.contains(&0) {
+            return Err(Error::config("policy.value_hidden", "sizes must be > 0"));
+        }
+        if self.total_steps == 0 {
+            return Err(Error::config("total_steps", "must be at least 1"));
+        }
+        if self.eval_episodes == 0 {
+            return Err(Error::config("eval_episodes", "must be at least 1"));
+        }
+        if self.eval_scenarios.is_empty() {
+            return Err(Error::config(
+                "eval_scenarios",
+                "needs at least one scenario",
+            ));
+        }
+        Ok(Derived {
+            rollout_size: rollout,
+            minibatches: rollout.div_ceil(p.batch_size),
+            iterations: self.total_steps.div_ceil(rollout as u64),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_sb3s_and_derive_counts() {
+        let c = TrainConfig::default();
+        let d = c.validate().unwrap();
+        assert_eq!(
+            (c.ppo.n_steps, c.ppo.batch_size, c.ppo.n_epochs),
+            (2048, 64, 10)
+        );
+        assert_eq!(
+            (
+                c.ppo.gamma,
+                c.ppo.gae_lambda,
+                c.ppo.clip_range,
+                c.ppo.ent_coef,
+                c.ppo.vf_coef,
+                c.ppo.max_grad_norm
+            ),
+            (0.99, 0.95, 0.2, 0.0, 0.5, 0.5)
+        );
+        assert_eq!(
+            d,
+            Derived {
+                rollout_size: 2048,
+                minibatches: 32,
+                iterations: 489
+            }
+        );
+    }
+
+    #[test]
+    fn bad_toml_and_values_name_the_field() {
+        let p = std::path::Path::new("t.toml");
+        let e = TrainConfig::from_toml("[ppo]\nlearning_rat = 1e-3\n", p)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("learning_rat") && e.contains("t.toml"), "{e}");
+        let e = TrainConfig::from_toml("[env]\nbogus = 1\n", p)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("bogus"), "{e}");
+        let c = TrainConfig::from_toml("[env]\ndv_max_km_s = -1.0\n", p).unwrap();
+        assert!(
+            c.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("env.dv_max_km_s")
+        );
+        let c = TrainConfig::from_toml("[env]\nduration_days = 0.0\n", p).unwrap();
+        assert!(
+            c.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("env.duration_days")
+        );
+        let c = TrainConfig::from_toml("[env]\nn_debris = 0\n", p).unwrap();
+        assert!(
+            c.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("env.n_debris")
+        );
+        let c = TrainConfig::from_toml("[ppo]\nbatch_size = 4096\n", p).unwrap();
+        assert!(
+            c.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("ppo.batch_size")
+        );
+    }
+}

@@ -1,0 +1,372 @@
+//! The PPO loss on one minibatch and global-norm gradient clipping.
+
+use burn::module::{Module, ModuleVisitor, Param, ParamId};
+use burn::optim::GradientsParams;
+use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
+
+use crate::ppo::config::PpoConfig;
+use crate::ppo::dist::{entropy, masked_log_probs};
+use crate::ppo::model::ActorCritic;
+
+/// A minibatch on the CPU, flat and row-major.
+#[derive(Clone, Debug, Default)]
+pub struct Minibatch {
+    /// Observations `[n, obs_size]`.
+    pub obs: Vec<f32>,
+    /// Actions `[n]`.
+    pub actions: Vec<i64>,
+    /// Masks `[n, n_actions]`, stored at collection time.
+    pub masks: Vec<bool>,
+    /// Log-probabilities at collection `[n]`.
+    pub old_log_probs: Vec<f32>,
+    /// Values at collection `[n]`.
+    pub old_values: Vec<f32>,
+    /// Advantages `[n]` (normalised by the caller if configured).
+    pub advantages: Vec<f32>,
+    /// Returns `[n]`.
+    pub returns: Vec<f32>,
+}
+
+impl Minibatch {
+    /// Rows.
+    pub fn len(&self) -> usize {
+        self.actions.len()
+    }
+
+    /// True when empty.
+    pub fn is_empty(&self) -> bool {
+        self.actions.is_empty()
+    }
+}
+
+/// Normalise in place to zero mean and unit (ddof = 1, as torch's `std`) standard deviation, ε = 1e-8.
+pub fn normalize(v: &mut [f32]) {
+    let n = v.len() as f64;
+    if n < 2.0 {
+        return;
+    }
+    let mean = v.iter().map(|&x| x as f64).sum::<f64>() / n;
+    let var = v.iter().map(|&x| (x as f64 - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    let sd = var.sqrt() + 1e-8;
+    for x in v {
+        *x = ((*x as f64 - mean) / sd) as f32;
+    }
+}
+
+/// The loss and its named terms (tensors of one element).
+pub struct Loss {
+    /// pg + ent_coef·entropy_loss + vf_coef·value_loss.
+    pub total: Tensor<1>,
+    /// Clipped surrogate loss.
+    pub policy_gradient: Tensor<1>,
+    /// MSE of returns and (optionally clipped) values.
+    pub value: Tensor<1>,
+    /// −mean entropy.
+    pub entropy: Tensor<1>,
+    /// mean((r − 1) − ln r).
+    pub approx_kl: Tensor<1>,
+    /// Fraction of |r − 1| > clip.
+    pub clip_fraction: Tensor<1>,
+}
+
+/// Scalars of a [`Loss`].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct LossStats {
+    /// Total loss.
+    pub loss: f64,
+    /// Policy-gradient loss.
+    pub policy_gradient_loss: f64,
+    /// Value loss.
+    pub value_loss: f64,
+    /// Entropy loss.
+    pub entropy_loss: f64,
+    /// Approximate KL.
+    pub approx_kl: f64,
+    /// Clip fraction.
+    pub clip_fraction: f64,
+}
+
+fn scalar(t: &Tensor<1>) -> f64 {
+    t.to_data()
+        .try_to_vec::<f32>()
+        .map(|v| v[0] as f64)
+        .unwrap_or(f64::NAN)
+}
+
+impl Loss {
+    /// Read the scalars (one sync each).
+    pub fn stats(&self) -> LossStats {
+        LossStats {
+            loss: scalar(&self.total),
+            policy_gradient_loss: scalar(&self.policy_gradient),
+            value_loss: scalar(&self.value),
+            entropy_loss: scalar(&self.entropy),
+            approx_kl: scalar(&self.approx_kl),
+            clip_fraction: scalar(&self.clip_fraction),
+        }
+    }
+}
+
+/// The PPO loss from the network's outputs on a minibatch.
+///
+/// # Shapes
+/// logits `[n, A]`, values `[n]`.
+pub fn loss_from_outputs(
+    logits: Tensor<2>,
+    values: Tensor<1>,
+    mb: &Minibatch,
+    cfg: &PpoConfig,
+    clip_range: f64,
+    device: &Device,
+) -> Loss {
+    let n = mb.len();
+    let na = mb.masks.len() / n;
+    let valid = Tensor::<2, Bool>::from_data(TensorData::new(mb.masks.clone(), [n, na]), device);
+    let actions = Tensor::<2, Int>::from_data(TensorData::new(mb.actions.clone(), [n, 1]), device);
+    let f1 = |v: &[f32]| Tensor::<1>::from_data(TensorData::new(v.to_vec(), [n]), device);
+    let old_lp = f1(&mb.old_log_probs);
+    let adv = f1(&mb.advantages);
+    let returns = f1(&mb.returns);
+    let old_v = f1(&mb.old_values);
+
+    let lp_all = masked_log_probs(logits, valid.clone()); // [n, A]
+    let lp = lp_all.clone().gather(1, actions).flatten::<1>(0, 1); // [n]
+    let ent = entropy(lp_all, valid); // [n]
+    let log_ratio = lp - old_lp;
+    let ratio = log_ratio.clone().exp();
+    let c = clip_range as f32;
+    let surr1 = adv.clone() * ratio.clone();
+    let surr2 = adv * ratio.clone().clamp(1.0 - c, 1.0 + c);
+    let pg = surr1.min_pair(surr2).mean().neg();
+    let v_pred = match cfg.clip_range_vf {
+        Some(cv) => old_v.clone() + (values - old_v).clamp(-(cv as f32), cv as f32),
+        None => values,
+    };
+    let vl = (returns - v_pred).square().mean();
+    let el = ent.mean().neg();
+    let total = pg.clone()
+        + el.clone().mul_scalar(cfg.ent_coef as f32)
+        + vl.clone().mul_scalar(cfg.vf_coef as f32);
+    let ratio_d = ratio.detach();
+    let approx_kl = ((ratio_d.clone() - 1.0) - log_ratio.detach()).mean();
+    let clip_fraction = (ratio_d - 1.0).abs().greater_elem(c).float().mean();
+    Loss {
+        total,
+        policy_gradient: pg,
+        value: vl,
+        entropy: el,
+        approx_kl,
+        clip_fraction,
+    }
+}
+
+/// The PPO loss of `model` on a minibatch.
+pub fn ppo_loss(
+    model: &ActorCritic,
+    mb: &Minibatch,
+    cfg: &PpoConfig,
+    clip_range: f64,
+    device: &Device,
+) -> Loss {
+    let n = mb.len();
+    let os = mb.obs.len() / n;
+    let obs = Tensor::<2>::from_data(TensorData::new(mb.obs.clone(), [n, os]), device);
+    let (logits, values) = model.forward(obs);
+    loss_from_outputs(logits, values, mb, cfg, clip_range, device)
+}
+
+/// Ids and ranks of a module's float parameters.
+#[derive(Default)]
+pub struct ParamIds(pub Vec<(ParamId, usize)>);
+
+impl ModuleVisitor for ParamIds {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        self.0.push((param.id, D));
+    }
+}
+
+/// Ids and ranks of `module`'s float parameters.
+pub fn param_ids<M: Module>(module: &M) -> Vec<(ParamId, usize)> {
+    let mut v = ParamIds::default();
+    module.visit(&mut v);
+    v.0
+}
+
+fn sq_norm<const D: usize>(g: &GradientsParams, id: ParamId) -> f64 {
+    g.get::<D>(id).map_or(0.0, |t| {
+        t.square()
+            .sum()
+            .to_data()
+            .try_to_vec::<f32>()
+            .map(|v| v[0] as f64)
+            .unwrap_or(f64::NAN)
+    })
+}
+
+fn scale<const D: usize>(g: &mut GradientsParams, id: ParamId, c: f32) {
+    if let Some(t) = g.remove::<D>(id) {
+        g.register(id, t.mul_scalar(c));
+    }
+}
+
+/// Clip the gradients to a global L2 norm of `max_norm` (as `torch.nn.utils.clip_grad_norm_`:
+/// scale by max_norm / (norm + 1e-6) when that is below 1). burn's own `GradientClipping::Norm`
+/// clips each tensor separately, which is not what PPO specifies. Returns the norm before clipping.
+///
+/// # Panics
+/// For parameters of rank other than 1–4.
+pub fn clip_global_norm(
+    grads: &mut GradientsParams,
+    ids: &[(ParamId, usize)],
+    max_norm: f64,
+) -> f64 {
+    let total: f64 = ids
+        .iter()
+        .map(|&(id, r)| match r {
+            1 => sq_norm::<1>(grads, id),
+            2 => sq_norm::<2>(grads, id),
+            3 => sq_norm::<3>(grads, id),
+            4 => sq_norm::<4>(grads, id),
+            _ => panic!("parameter rank {r}"),
+        })
+        .sum::<f64>()
+        .sqrt();
+    let coef = max_norm / (total + 1e-6);
+    if coef < 1.0 {
+        for &(id, r) in ids {
+            match r {
+                1 => scale::<1>(grads, id, coef as f32),
+                2 => scale::<2>(grads, id, coef as f32),
+                3 => scale::<3>(grads, id, coef as f32),
+                _ => scale::<4>(grads, id, coef as f32),
+            }
+        }
+    }
+    total
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn dev() -> Device {
+        crate::ppo::default_device()
+    }
+
+    #[test]
+    fn loss_terms_match_a_hand_computation() {
+        let d = dev();
+        // two rows, three actions; row 1 has action 2 masked
+        let logits = Tensor::<2>::from_data(
+            TensorData::new(vec![0.0f32, 1.0, 2.0, 1.0, 0.0, 9.0], [2, 3]),
+            &d,
+        );
+        let values = Tensor::<1>::from_data(TensorData::new(vec![0.5f32, -0.5], [2]), &d);
+        let mb = Minibatch {
+            obs: vec![],
+            actions: vec![2, 0],
+            masks: vec![true, true, true, true, true, false],
+            old_log_probs: vec![-0.5, -0.2],
+            old_values: vec![0.0, 0.0],
+            advantages: vec![1.0, -2.0],
+            returns: vec![1.5, 0.5],
+        };
+        let cfg = PpoConfig {
+            ent_coef: 0.01,
+            vf_coef: 0.5,
+            ..Default::default()
+        };
+        let l = loss_from_outputs(logits, values, &mb, &cfg, 0.2, &d).stats();
+        // by hand
+        let lse0 = (1f64 + 1f64.exp() + 2f64.exp()).ln();
+        let lp0 = 2.0 - lse0;
+        let lse1 = (1f64.exp() + 1.0).ln();
+        let lp1 = 1.0 - lse1;
+        let r0 = (lp0 + 0.5).exp();
+        let r1 = (lp1 + 0.2).exp();
+        let s = |a: f64, r: f64| (a * r).min(a * r.clamp(0.8, 1.2));
+        let pg = -(s(1.0, r0) + s(-2.0, r1)) / 2.0;
+        let vl = ((1.5f64 - 0.5).powi(2) + (0.5f64 + 0.5).powi(2)) / 2.0;
+        let h0: f64 = -[0.0, 1.0, 2.0]
+            .iter()
+            .map(|&x: &f64| {
+                let p = (x - lse0).exp();
+                p * (x - lse0)
+            })
+            .sum::<f64>();
+        let h1: f64 = -[1.0, 0.0]
+            .iter()
+            .map(|&x: &f64| {
+                let p = (x - lse1).exp();
+                p * (x - lse1)
+            })
+            .sum::<f64>();
+        let el = -(h0 + h1) / 2.0;
+        let kl = ((r0 - 1.0 - (lp0 + 0.5)) + (r1 - 1.0 - (lp1 + 0.2))) / 2.0;
+        let cf = (((r0 - 1.0).abs() > 0.2) as u8 + ((r1 - 1.0).abs() > 0.2) as u8) as f64 / 2.0;
+        let close = |a: f64, b: f64, w: &str| assert!((a - b).abs() < 1e-5, "{w}: {a} vs {b}");
+        close(l.policy_gradient_loss, pg, "pg");
+        close(l.value_loss, vl, "value");
+        close(l.entropy_loss, el, "entropy");
+        close(l.loss, pg + 0.01 * el + 0.5 * vl, "total");
+        close(l.approx_kl, kl, "kl");
+        close(l.clip_fraction, cf, "clip fraction");
+    }
+
+    #[test]
+    fn global_norm_clipping_by_hand() {
+        let d = dev().autodiff();
+        let a = Tensor::<1>::from_data(TensorData::new(vec![1.0f32, 2.0], [2]), &d).require_grad();
+        let b = Tensor::<2>::from_data(TensorData::new(vec![1.0f32; 4], [2, 2]), &d).require_grad();
+        // loss = 3·sum(a) + 2·sum(b): grads are all 3 (a) and all 2 (b); global norm sqrt(2·9 + 4·4) = sqrt(34)
+        let loss = a.clone().sum().mul_scalar(3.0) + b.clone().sum().mul_scalar(2.0);
+        let g = loss.backward();
+        let (pa, pb) = (Param::from_tensor(a.clone()), Param::from_tensor(b.clone()));
+        let mut gp = GradientsParams::new();
+        gp.register(pa.id, a.grad(&g).unwrap());
+        gp.register(pb.id, b.grad(&g).unwrap());
+        let ids = vec![(pa.id, 1), (pb.id, 2)];
+        let norm = clip_global_norm(&mut gp, &ids, 0.5);
+        assert!((norm - 34f64.sqrt()).abs() < 1e-5);
+        let c = 0.5 / (34f64.sqrt() + 1e-6);
+        let ga: Vec<f32> = gp
+            .get::<1>(pa.id)
+            .unwrap()
+            .into_data()
+            .try_to_vec()
+            .unwrap();
+        let gb: Vec<f32> = gp
+            .get::<2>(pb.id)
+            .unwrap()
+            .into_data()
+            .try_to_vec()
+            .unwrap();
+        assert!(ga.iter().all(|&x| (x as f64 - 3.0 * c).abs() < 1e-6));
+        assert!(gb.iter().all(|&x| (x as f64 - 2.0 * c).abs() < 1e-6));
+        // the clipped global norm is max_norm
+        let n2: f64 = ga
+            .iter()
+            .chain(&gb)
+            .map(|&x| (x as f64).powi(2))
+            .sum::<f64>();
+        assert!((n2.sqrt() - 0.5).abs() < 1e-5);
+        // below the threshold nothing changes
+        let mut gp2 = GradientsParams::new();
+        gp2.register(pa.id, a.grad(&g).unwrap());
+        clip_global_norm(&mut gp2, &ids[..1], 100.0);
+        let ga2: Vec<f32> = gp2
+            .get::<1>(pa.id)
+            .unwrap()
+            .into_data()
+            .try_to_vec()
+            .unwrap();
+        assert_eq!(ga2, vec![3.0, 3.0]);
+    }
+
+    #[test]
+    fn normalize_uses_ddof_one() {
+        let mut v = vec![1.0f32, 2.0, 3.0];
+        normalize(&mut v);
+        assert!((v[0] + 1.0).abs() < 1e-6 && v[1].abs() < 1e-6 && (v[2] - 1.0).abs() < 1e-6);
+    }
+}

@@ -1,0 +1,272 @@
+//! Smoke runs of both binaries with tiny budgets in temp dirs, and their error messages.
+
+use std::process::Command;
+
+fn eval_bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_adr-eval"))
+}
+
+fn train_bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_adr-train"))
+}
+
+#[test]
+fn adr_eval_writes_table_csv_json_plots_and_trace() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("out");
+    let trace = d.path().join("trace.csv");
+    let o = eval_bin()
+        .args([
+            "--planners",
+            "greedy-ratio,mcts",
+            "--scenarios",
+            "nominal,fuel",
+            "--cases",
+            "3",
+            "--mcts-simulations",
+            "20",
+            "--seed",
+            "5",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .arg("--trace")
+        .arg(&trace)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("| nominal | greedy-ratio | 3 |"),
+        "{stdout}"
+    );
+    let cases = std::fs::read_to_string(out.join("cases.csv")).unwrap();
+    assert_eq!(
+        cases.lines().next().unwrap(),
+        adr::eval::report::CASE_COLUMNS.join(",")
+    );
+    assert_eq!(cases.lines().count(), 1 + 2 * 2 * 3);
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(json["summary"].as_array().unwrap().len(), 4);
+    assert!(json["summary"][0]["visits_mean"].as_f64().unwrap() > 5.0);
+    let t = std::fs::read_to_string(&trace).unwrap();
+    assert_eq!(
+        t.lines().next().unwrap(),
+        adr::eval::report::TRACE_COLUMNS.join(",")
+    );
+    for f in [
+        "visits_nominal.png",
+        "visits_fuel.svg",
+        "seconds_per_case.png",
+        "timeline_nominal_case-0000.png",
+    ] {
+        let p = out.join("plots").join(f);
+        let bytes = std::fs::read(&p).unwrap();
+        if f.ends_with(".png") {
+            assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{f}");
+        } else {
+            assert!(
+                bytes.len() > 500 && String::from_utf8_lossy(&bytes).contains("<svg"),
+                "{f}"
+            );
+        }
+    }
+}
+
+#[test]
+fn sharded_then_merged_equals_unsharded() {
+    let d = tempfile::tempdir().unwrap();
+    let run = |extra: &[&str], out: &str| {
+        let o = eval_bin()
+            .args([
+                "--planners",
+                "greedy-ratio,rollout",
+                "--scenarios",
+                "time,fuel",
+                "--cases",
+                "5",
+                "--no-plots",
+                "--out",
+            ])
+            .arg(d.path().join(out))
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    run(&[], "full");
+    run(&["--shard", "0/2"], "s0");
+    run(&["--shard", "1/2"], "s1");
+    let o = eval_bin()
+        .arg("merge")
+        .arg(d.path().join("s1"))
+        .arg(d.path().join("s0"))
+        .arg("--no-plots")
+        .arg("--out")
+        .arg(d.path().join("merged"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let strip = |dir: &str| {
+        let mut r =
+            adr::eval::report::read_cases_csv(&d.path().join(dir).join("cases.csv")).unwrap();
+        for x in &mut r {
+            x.seconds = 0.0;
+        }
+        r
+    };
+    let full = strip("full");
+    assert_eq!(full.len(), 2 * 2 * 5);
+    // shard 1 was given first: the merge still restores the unsharded order
+    let merged = strip("merged");
+    assert_eq!(
+        merged
+            .iter()
+            .map(|r| (&r.scenario, &r.planner, r.case_index))
+            .collect::<Vec<_>>(),
+        full.iter()
+            .map(|r| (&r.scenario, &r.planner, r.case_index))
+            .collect::<Vec<_>>()
+    );
+    assert_eq!(merged, full);
+}
+
+#[test]
+fn adr_eval_rejects_bad_input_clearly() {
+    let cases: [(&[&str], &str); 5] = [
+        (&["--planners", "nope"], "unknown planner `nope`"),
+        (&["--scenarios", "mars"], "unknown scenario `mars`"),
+        (&["--shard", "3/2"], "--shard 3/2"),
+        (&["/definitely/missing/ckpt"], "no checkpoint"),
+        (&["--fields", "/definitely/missing/dir"], "missing"),
+    ];
+    for (args, want) in cases {
+        let o = eval_bin()
+            .args(args)
+            .args(["--cases", "1", "--no-plots", "--out", "/tmp/adr-eval-bad"])
+            .output()
+            .unwrap();
+        assert!(!o.status.success());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains(want), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn adr_eval_on_csv_fields_names_cases_by_file() {
+    let d = tempfile::tempdir().unwrap();
+    let fields = d.path().join("fields");
+    std::fs::create_dir_all(&fields).unwrap();
+    let src = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/itest_seed1000_field.csv");
+    std::fs::copy(&src, fields.join("alpha.csv")).unwrap();
+    let o = eval_bin()
+        .args([
+            "--planners",
+            "greedy-ratio",
+            "--scenarios",
+            "nominal",
+            "--no-plots",
+            "--out",
+        ])
+        .arg(d.path().join("o"))
+        .arg("--fields")
+        .arg(&fields)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let cases = std::fs::read_to_string(d.path().join("o/cases.csv")).unwrap();
+    // the replay field gives the reference's 19 visits
+    assert!(
+        cases
+            .lines()
+            .nth(1)
+            .unwrap()
+            .starts_with("nominal,greedy-ratio,0,alpha,19,0,"),
+        "{cases}"
+    );
+    std::fs::write(
+        fields.join("broken.csv"),
+        "index,altitude_km,inclination_deg,raan_deg,u0_deg\n0,750,x,0,0\n",
+    )
+    .unwrap();
+    let o = eval_bin()
+        .args(["--planners", "greedy-ratio", "--no-plots", "--out"])
+        .arg(d.path().join("o2"))
+        .arg("--fields")
+        .arg(&fields)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("broken.csv") && err.contains("line 2"),
+        "{err}"
+    );
+}
+
+#[test]
+fn adr_train_smoke_run_resume_and_eval_of_its_checkpoint() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = d.path().join("tiny.toml");
+    let run_dir = d.path().join("run");
+    std::fs::write(
+        &cfg,
+        format!(
+            "total_steps = 256\nrun_dir = {:?}\neval_episodes = 2\ncheckpoint_every = 128\n[env]\nn_debris = 8\n[ppo]\nn_envs = 2\nn_steps = 64\nbatch_size = 32\nn_epochs = 1\n[policy]\nhidden = [16]\n",
+            run_dir.display().to_string()
+        ),
+    )
+    .unwrap();
+    let o = train_bin()
+        .arg("--config")
+        .arg(&cfg)
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(run_dir.join("latest/model.bpk").exists() && run_dir.join("config.toml").exists());
+    let o = train_bin()
+        .arg("--resume")
+        .arg(&run_dir)
+        .args(["--total-steps", "384", "--quiet"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("trained 384 steps"));
+    let o = eval_bin()
+        .arg(&run_dir)
+        .args([
+            "--label",
+            "tiny",
+            "--planners",
+            "greedy-ratio",
+            "--debris",
+            "8",
+            "--cases",
+            "2",
+            "--no-plots",
+            "--out",
+        ])
+        .arg(d.path().join("e"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("| tiny |"));
+    // an MLP checkpoint on another field size is refused with both sizes named
+    let o = eval_bin()
+        .arg(&run_dir)
+        .args(["--debris", "20", "--cases", "1", "--no-plots", "--out"])
+        .arg(d.path().join("e2"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("8 debris") && err.contains("20 debris"),
+        "{err}"
+    );
+    // a bad config key names the key
+    std::fs::write(&cfg, "[ppo]\nlearning_rat = 1.0\n").unwrap();
+    let o = train_bin().arg("--config").arg(&cfg).output().unwrap();
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("learning_rat"));
+}
