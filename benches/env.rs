@@ -1,1 +1,102 @@
-fn main() {}
+//! Environment and planner benchmarks (criterion): one step including mask and
+//! observation, reset, vectorized stepping with random valid actions, and
+//! seconds per case of the heuristic planners and MCTS (single thread).
+
+use std::hint::black_box;
+use std::time::Duration;
+
+use adr::baselines::{Greedy, Rollout, Score};
+use adr::env::{AdrEnv, DebrisField, EnvConfig, VecEnv};
+use adr::mcts::{Mcts, MctsConfig};
+use adr::planner::{Planner, run_episode, valid_actions};
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use rand::{Rng, SeedableRng};
+
+fn env_step(c: &mut Criterion) {
+    let cfg = EnvConfig::default();
+    let mut g = c.benchmark_group("env");
+    // a step from a state whose transfer row is already cached (as in search, where clones share it)
+    let base = AdrEnv::new(cfg.clone(), 1).unwrap();
+    let a0 = valid_actions(base.action_masks()).next().unwrap();
+    let mut warm = base.clone();
+    warm.step(a0);
+    let mut obs = vec![0f32; base.obs_size()];
+    g.bench_function("step+mask+obs (row cached)", |b| {
+        b.iter_batched(
+            || base.clone(),
+            |mut e| {
+                let s = e.step(a0);
+                e.write_observation(&mut obs);
+                black_box((s, e.action_masks()[0]));
+            },
+            criterion::BatchSize::SmallInput,
+        )
+    });
+    // a step onto an object whose row is computed for the first time
+    let field = DebrisField::from_seed(9, &cfg);
+    g.bench_function("step+mask+obs (row cold)", |b| {
+        b.iter_batched(
+            || {
+                let mut e = AdrEnv::new(cfg.clone(), 0).unwrap();
+                e.reset_with(&field, cfg.mission());
+                e
+            },
+            |mut e| {
+                let s = e.step(a0);
+                e.write_observation(&mut obs);
+                black_box(s);
+            },
+            criterion::BatchSize::SmallInput,
+        )
+    });
+    let mut e = AdrEnv::new(cfg.clone(), 2).unwrap();
+    g.bench_function("reset (new field)", |b| b.iter(|| e.reset()));
+    g.finish();
+
+    let mut g = c.benchmark_group("vec_env");
+    let n = 16;
+    let mut v = VecEnv::new(&cfg, n, 3).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+    let na = v.n_actions();
+    g.throughput(Throughput::Elements(n as u64));
+    g.bench_function("16 envs, random valid actions", |b| {
+        b.iter(|| {
+            let acts: Vec<usize> = (0..n)
+                .map(|i| {
+                    let m = &v.masks[i * na..(i + 1) * na];
+                    let k = m.iter().filter(|&&x| x).count();
+                    valid_actions(m).nth(rng.random_range(0..k)).unwrap()
+                })
+                .collect();
+            v.step(&acts);
+        })
+    });
+    g.finish();
+}
+
+fn planners(c: &mut Criterion) {
+    let cfg = EnvConfig::default();
+    let field = DebrisField::from_seed(1000, &cfg);
+    let mut g = c.benchmark_group("planner per nominal case");
+    g.sample_size(10).measurement_time(Duration::from_secs(8));
+    let mut case = |name: &str, make: &dyn Fn() -> Box<dyn Planner>| {
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                let mut e = AdrEnv::new(cfg.clone(), 0).unwrap();
+                e.reset_with(&field, cfg.mission());
+                let mut p = make();
+                p.begin_episode(1000);
+                black_box(run_episode(&mut e, p.as_mut(), None))
+            })
+        });
+    };
+    case("greedy-ratio", &|| Box::new(Greedy(Score::Ratio)));
+    case("rollout", &|| Box::new(Rollout::default()));
+    case("mcts (200 sims, depth 15)", &|| {
+        Box::new(Mcts::new(MctsConfig::default()))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, env_step, planners);
+criterion_main!(benches);

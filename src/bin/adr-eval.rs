@@ -35,11 +35,28 @@ enum Cmd {
         #[arg(long)]
         no_plots: bool,
     },
+    /// Plot the learning curves (mean debris visited vs steps) of training runs.
+    Curves(CurveArgs),
+}
+
+#[derive(Args, Debug)]
+struct CurveArgs {
+    /// Training run directories (or shipped checkpoint directories) holding metrics.csv.
+    #[arg(required = true)]
+    runs: Vec<PathBuf>,
+    /// Output directory.
+    #[arg(long, default_value = "adr-eval-out")]
+    out: PathBuf,
+    /// File stem of the figure.
+    #[arg(long, default_value = "learning_curves")]
+    name: String,
 }
 
 #[derive(Args, Debug)]
 struct RunArgs {
-    /// PPO checkpoint directories (run directories or checkpoints/<name>) to evaluate.
+    /// PPO checkpoint directories (run directories or checkpoints/<name>) to evaluate. With neither
+    /// checkpoints nor --planners, runs the study's comparison: the shipped checkpoints/nominal and
+    /// checkpoints/randomized, mcts, greedy-ratio and rollout.
     checkpoints: Vec<PathBuf>,
     /// Comma-separated planners (greedy-ratio, greedy-dv, greedy-time, greedy-dv-naive, rollout, random, mcts, mcts-greedy, mcts-minmax, mcts-greedy-minmax).
     #[arg(long, value_delimiter = ',')]
@@ -161,14 +178,26 @@ fn run(args: RunArgs) -> Result<()> {
     };
     mcts.validate()?;
     let mut planners: Vec<Box<dyn eval::PlannerFactory>> = Vec::new();
-    for (i, ck) in args.checkpoints.iter().enumerate() {
+    let study_default = args.planners.is_empty() && args.checkpoints.is_empty();
+    let mut checkpoints = args.checkpoints.clone();
+    if study_default {
+        // the study's comparison: the shipped policies, MCTS and the two heuristics
+        checkpoints = ["checkpoints/nominal", "checkpoints/randomized"]
+            .iter()
+            .map(PathBuf::from)
+            .filter(|p| p.join("meta.json").is_file())
+            .collect();
+    }
+    for (i, ck) in checkpoints.iter().enumerate() {
         planners.push(
             adr::ppo::agent::checkpoint_planner(ck, args.label.get(i).cloned())
                 .with_context(|| format!("loading checkpoint {}", ck.display()))?,
         );
     }
-    let names = if args.planners.is_empty() && args.checkpoints.is_empty() {
-        vec!["greedy-ratio".to_string(), "rollout".to_string()]
+    let names = if study_default {
+        ["mcts", "greedy-ratio", "rollout"]
+            .map(String::from)
+            .to_vec()
     } else {
         args.planners.clone()
     };
@@ -234,6 +263,23 @@ fn merge(dirs: &[PathBuf], out: &std::path::Path, plots: bool) -> Result<()> {
     Ok(())
 }
 
+fn curves(c: &CurveArgs) -> Result<()> {
+    let mut all = Vec::new();
+    for r in &c.runs {
+        let label = r
+            .file_name()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        all.extend(
+            eval::plot::read_curves(&r.join("metrics.csv"), &label)
+                .with_context(|| format!("reading {}", r.display()))?,
+        );
+    }
+    eval::plot::write_learning_curves(&c.out, &c.name, &all)?;
+    println!("wrote {}/{}.png and .svg", c.out.display(), c.name);
+    Ok(())
+}
+
 fn main() {
     let cli = Cli::parse();
     let r = match cli.cmd {
@@ -242,6 +288,7 @@ fn main() {
             out,
             no_plots,
         }) => merge(&dirs, &out, !no_plots),
+        Some(Cmd::Curves(c)) => curves(&c),
         None => run(cli.run),
     };
     if let Err(e) = r {

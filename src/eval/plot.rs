@@ -381,3 +381,102 @@ pub fn write_timelines(dir: &Path, traces: &[TraceRow]) -> Result<()> {
     }
     Ok(())
 }
+
+/// One training run's learning curve: (environment step, mean debris visited) pairs.
+pub type Curve = (String, Vec<(f64, f64)>);
+
+/// Read `rollout/visits_mean` and `eval/visits_mean` against steps from a run's `metrics.csv`.
+///
+/// # Errors
+/// I/O or a file without those columns.
+pub fn read_curves(metrics_csv: &Path, label: &str) -> Result<Vec<Curve>> {
+    let mut r = csv::Reader::from_path(metrics_csv)
+        .map_err(|e| Error::Other(format!("{}: {e}", metrics_csv.display())))?;
+    let h = r
+        .headers()
+        .map_err(|e| Error::Other(e.to_string()))?
+        .clone();
+    let col = |n: &str| {
+        h.iter()
+            .position(|x| x == n)
+            .ok_or_else(|| Error::Other(format!("{}: no column {n}", metrics_csv.display())))
+    };
+    let (cs, cr, ce) = (
+        col("step")?,
+        col("rollout/visits_mean")?,
+        col("eval/visits_mean")?,
+    );
+    let (mut roll, mut ev) = (Vec::new(), Vec::new());
+    for rec in r.records() {
+        let rec = rec.map_err(|e| Error::Other(e.to_string()))?;
+        let num = |i: usize| rec.get(i).and_then(|s| s.parse::<f64>().ok());
+        if let Some(s) = num(cs) {
+            if let Some(v) = num(cr) {
+                roll.push((s, v));
+            }
+            if let Some(v) = num(ce) {
+                ev.push((s, v));
+            }
+        }
+    }
+    Ok(vec![
+        (format!("{label} (training episodes)"), roll),
+        (format!("{label} (held-out, deterministic)"), ev),
+    ])
+}
+
+/// Plot mean debris visited against environment steps for several runs.
+///
+/// # Errors
+/// I/O or drawing errors.
+pub fn write_learning_curves(dir: &Path, stem: &str, curves: &[Curve]) -> Result<()> {
+    let x_max = curves
+        .iter()
+        .flat_map(|c| c.1.iter().map(|p| p.0))
+        .fold(1.0f64, f64::max);
+    let y_max = curves
+        .iter()
+        .flat_map(|c| c.1.iter().map(|p| p.1))
+        .fold(1.0f64, f64::max);
+    draw_both!(dir, stem, (960, 540), |root| {
+        (|| -> Result<()> {
+            root.fill(&WHITE).map_err(perr)?;
+            let mut c = ChartBuilder::on(&root)
+                .caption(
+                    "Learning curves: mean debris visited per episode",
+                    ("sans-serif", 22),
+                )
+                .margin(12)
+                .x_label_area_size(45)
+                .y_label_area_size(60)
+                .build_cartesian_2d(0.0..x_max * 1.02, 0.0..y_max * 1.15)
+                .map_err(perr)?;
+            c.configure_mesh()
+                .x_desc("environment steps")
+                .y_desc("debris visited")
+                .draw()
+                .map_err(perr)?;
+            for (i, (label, pts)) in curves.iter().enumerate() {
+                let col = COLORS[(i / 2) % COLORS.len()];
+                let style = if i % 2 == 0 {
+                    col.mix(0.6).stroke_width(1)
+                } else {
+                    col.stroke_width(3)
+                };
+                c.draw_series(LineSeries::new(pts.clone(), style))
+                    .map_err(perr)?
+                    .label(label.clone())
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+            }
+            c.configure_series_labels()
+                .border_style(BLACK)
+                .background_style(WHITE.mix(0.8))
+                .position(SeriesLabelPosition::LowerRight)
+                .draw()
+                .map_err(perr)?;
+            root.present().map_err(perr)?;
+            Ok(())
+        })()
+    });
+    Ok(())
+}
