@@ -61,35 +61,33 @@ fn find_config(p: &Path) -> PathBuf {
 }
 
 fn bench() -> Result<()> {
-    let mut cfg = TrainConfig::default();
-    cfg.ppo.n_envs = 16;
-    cfg.ppo.n_steps = 128;
-    for batch in [64usize, 2048] {
-        cfg.ppo.batch_size = batch;
-        let iters = 2;
-        let opts = TrainOptions {
-            max_iterations: Some(iters),
-            dry: true,
-            ..Default::default()
-        };
-        let s = train::train(&cfg, &opts)?;
-        let macs = s.model.macs() as f64;
-        let steps = s.global_step as f64;
-        let flop = 2.0
-            * macs
-            * 3.0
-            * cfg.ppo.batch_size.min(cfg.ppo.n_steps * cfg.ppo.n_envs) as f64
-            * s.gradient_steps as f64
-            / cfg.ppo.batch_size as f64;
-        println!(
-            "batch {batch:5}: {:.0} steps/s over {iters} iterations of {} steps ({} epochs); rollout {:.2} s, update {:.2} s, update {:.1} GFLOP/s",
-            steps / s.seconds,
-            cfg.ppo.n_steps * cfg.ppo.n_envs,
-            cfg.ppo.n_epochs,
-            s.rollout_seconds,
-            s.update_seconds,
-            flop / s.update_seconds / 1e9
-        );
+    // Whole training iterations (rollout + update), no files written. SB3's defaults are
+    // n_steps 2048 with one env; we collect the same 2048 steps as 16 envs × 128 steps.
+    for kind in [PolicyKind::Mlp, PolicyKind::Objectwise] {
+        for batch in [64usize, 2048] {
+            let mut cfg = TrainConfig::default();
+            cfg.policy.kind = kind;
+            cfg.ppo.n_envs = 16;
+            cfg.ppo.n_steps = 128;
+            cfg.ppo.batch_size = batch;
+            let iters = 2;
+            let opts = TrainOptions {
+                max_iterations: Some(iters),
+                dry: true,
+                ..Default::default()
+            };
+            let s = train::train(&cfg, &opts)?;
+            // 2·MACs per row forward, ×3 for forward + backward, every row of every epoch
+            let rows = (cfg.ppo.n_steps * cfg.ppo.n_envs * cfg.ppo.n_epochs) as f64 * iters as f64;
+            let flop = 2.0 * s.model.macs() as f64 * 3.0 * rows;
+            println!(
+                "{kind:?} batch {batch:4}: {:6.0} steps/s (2 iterations × 2048 steps, 10 epochs); rollout {:.2} s, update {:.2} s = {:.1} GFLOP/s",
+                s.global_step as f64 / s.seconds,
+                s.rollout_seconds,
+                s.update_seconds,
+                flop / s.update_seconds / 1e9
+            );
+        }
     }
     Ok(())
 }

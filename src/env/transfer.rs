@@ -18,6 +18,7 @@ use crate::env::config::Physics;
 use crate::orbit::{self, CircularOrbit, NodeGeometry, PlaneFrame, TWO_PI};
 
 const PI: f64 = std::f64::consts::PI;
+const INV_TWO_PI: f64 = 1.0 / TWO_PI;
 /// Δv feasibility tolerance, km/s (spec §6).
 pub const DV_TOL: f64 = 1e-12;
 /// Time feasibility tolerance, s (spec §6).
@@ -505,10 +506,10 @@ impl Row {
         let (m0, m1, w) = if g.coplanar {
             (0.0, 0.0, 0.0)
         } else {
-            let m0 = orbit::wrap(g.u_node_chaser_rad - u_a, PI);
+            let m0 = orbit::wrap_fast(g.u_node_chaser_rad - u_a, PI, 1.0 / PI);
             (
                 m0,
-                orbit::wrap(g.u_node_chaser_rad - (u_a + PI), PI),
+                orbit::wrap_fast(g.u_node_chaser_rad - (u_a + PI), PI, 1.0 / PI),
                 m0 / ca.n,
             )
         };
@@ -534,7 +535,8 @@ impl Row {
                 continue;
             }
             let x = s.k - phi_a;
-            let tau = orbit::wrap(if s.below { -x } else { x }, TWO_PI) * s.inv_rho;
+            let tau =
+                orbit::wrap_fast(if s.below { -x } else { x }, TWO_PI, INV_TWO_PI) * s.inv_rho;
             let m = if s.leg1 { m1 } else { m0 };
             if g.coplanar || m * s.inv_np <= tau {
                 consider(c, s.dv_a, tau + s.fixed_t);
@@ -545,7 +547,8 @@ impl Row {
                 continue;
             }
             let x = s.k - phi_b;
-            let tau = orbit::wrap(if s.below { -x } else { x }, TWO_PI) * s.inv_rho;
+            let tau =
+                orbit::wrap_fast(if s.below { -x } else { x }, TWO_PI, INV_TWO_PI) * s.inv_rho;
             consider(c_n + c, s.dv_b, w + tau + s.fixed_t);
         }
         let (feasible, pick) = if best.3 != u16::MAX {

@@ -74,6 +74,25 @@ pub fn wrap(x: f64, m: f64) -> f64 {
     x.rem_euclid(m)
 }
 
+/// [`wrap`] by a multiply, a truncation and a correction instead of `fmod`: several times
+/// faster, and equal to it within a few ulps of `x` (the result stays in `[0, m)`).
+/// For |x| below 2⁵² · m.
+#[inline]
+pub fn wrap_fast(x: f64, m: f64, inv_m: f64) -> f64 {
+    let t = x * inv_m;
+    let mut q = t as i64 as f64;
+    if q > t {
+        q -= 1.0;
+    }
+    let mut r = x - m * q;
+    if r < 0.0 {
+        r += m;
+    } else if r >= m {
+        r -= m;
+    }
+    r
+}
+
 /// A 3-vector in the inertial frame.
 pub type Vec3 = nalgebra::Vector3<f64>;
 
@@ -295,6 +314,21 @@ mod tests {
             assert!((rho - approx).abs() / rho < 0.04);
             close(2.0 * hohmann_dv(MU, rt, rt - dh) * 1000.0, rt_cost, 0.05);
         }
+    }
+
+    #[test]
+    fn wrap_fast_agrees_with_rem_euclid() {
+        let (m, inv) = (TWO_PI, 1.0 / TWO_PI);
+        for i in -20_000..20_000 {
+            let x = i as f64 * 0.0731 + 1e-3 * (i as f64).sin();
+            let (a, b) = (wrap(x, m), wrap_fast(x, m, inv));
+            assert!((0.0..m).contains(&b));
+            assert!(
+                (a - b).abs() < 1e-12 || (a - b).abs() > m - 1e-12,
+                "{x}: {a} vs {b}"
+            );
+        }
+        assert!((0.0..m).contains(&wrap_fast(-1e-300, m, inv)));
     }
 
     #[test]

@@ -112,8 +112,11 @@ pub struct PolicyConfig {
     pub hidden: Vec<usize>,
     /// Activation.
     pub activation: Activation,
-    /// Hidden sizes of the object-wise shared scorer.
+    /// Hidden sizes of the object-wise shared trunk.
     pub object_hidden: Vec<usize>,
+    /// Activation of the object-wise network (ReLU by default: burn flex's tanh costs about
+    /// twice as much over the 51 × batch rows this network processes).
+    pub object_activation: Activation,
     /// Hidden sizes of the object-wise value head.
     pub value_hidden: Vec<usize>,
 }
@@ -125,6 +128,7 @@ impl Default for PolicyConfig {
             hidden: vec![256, 256],
             activation: Activation::Tanh,
             object_hidden: vec![64, 64],
+            object_activation: Activation::Relu,
             value_hidden: vec![128, 128],
         }
     }

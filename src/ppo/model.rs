@@ -146,11 +146,138 @@ impl MlpActorCritic {
     }
 }
 
+/// Global and chaser features at the start of every observation.
+const N_GLOBAL: usize = crate::env::N_GLOBAL + crate::env::N_CHASER;
+/// Features per object row.
+const N_ROW: usize = crate::env::N_PER_OBJECT;
+/// Input of the shared object network: the row, the global features and a station flag.
+const OBJ_IN: usize = N_ROW + N_GLOBAL + 1;
+
+/// One shared network scores every object row; the value pools object embeddings.
+///
+/// Each row (12 features) together with the 14 global and chaser features and a station flag
+/// (1 on the last row) goes through one shared trunk to an embedding, and a linear head turns
+/// each embedding into one logit, so permuting the debris permutes the logits and nothing else,
+/// and any number of debris works. The trunk's first layer is applied as
+/// `W_row·row + W_glob·global + flag·w_station` (the same as one layer over the 27 concatenated
+/// inputs, without materialising the concatenation). The value head pools the embeddings (mean
+/// and max over objects) with the global features into an MLP. Policy and value share the
+/// trunk, which halves the per-object cost; the MLP policy keeps SB3's separate networks.
+#[derive(Module, Debug)]
+pub struct ObjectwiseActorCritic {
+    row_in: Linear,
+    glob_in: Linear,
+    station: Param<Tensor<1>>,
+    trunk: Vec<Linear>,
+    pi_head: Linear,
+    value: Mlp,
+    relu: bool,
+}
+
+impl ObjectwiseActorCritic {
+    fn act<const D: usize>(&self, x: Tensor<D>) -> Tensor<D> {
+        if self.relu {
+            activation::relu(x)
+        } else {
+            activation::tanh(x)
+        }
+    }
+
+    fn new<R: Rng + ?Sized>(cfg: &PolicyConfig, rng: &mut R, device: &Device) -> Self {
+        let h1 = cfg.object_hidden[0];
+        // one orthogonal [h1, 27] matrix split into its row, global and flag columns
+        let w = orthogonal(h1, OBJ_IN, std::f64::consts::SQRT_2, rng);
+        let cols = |from: usize, n: usize| {
+            let mut d = vec![0f32; n * h1];
+            for o in 0..h1 {
+                for i in 0..n {
+                    d[i * h1 + o] = w[o * OBJ_IN + from + i] as f32;
+                }
+            }
+            d
+        };
+        let lin = |d: Vec<f32>, n: usize, bias: bool| Linear {
+            weight: Param::from_tensor(Tensor::<2>::from_data(TensorData::new(d, [n, h1]), device)),
+            bias: bias.then(|| Param::from_tensor(Tensor::<1>::zeros([h1], device))),
+        };
+        let row_in = lin(cols(0, N_ROW), N_ROW, true);
+        let glob_in = lin(cols(N_ROW, N_GLOBAL), N_GLOBAL, false);
+        let station = Param::from_tensor(Tensor::<1>::from_data(
+            TensorData::new(cols(N_ROW + N_GLOBAL, 1), [h1]),
+            device,
+        ));
+        let trunk = cfg
+            .object_hidden
+            .windows(2)
+            .map(|p| orthogonal_linear(p[0], p[1], std::f64::consts::SQRT_2, rng, device))
+            .collect();
+        let h = *cfg.object_hidden.last().expect("validated non-empty");
+        let pi_head = orthogonal_linear(h, 1, 0.01, rng, device);
+        let mut vs = vec![2 * h + N_GLOBAL];
+        vs.extend(&cfg.value_hidden);
+        vs.push(1);
+        let value = Mlp::new(&vs, cfg.object_activation, 1.0, rng, device);
+        ObjectwiseActorCritic {
+            row_in,
+            glob_in,
+            station,
+            trunk,
+            pi_head,
+            value,
+            relu: cfg.object_activation == Activation::Relu,
+        }
+    }
+
+    /// # Shapes
+    /// obs `[B, 14 + 12·K]` (K objects, any K ≥ 1) → logits `[B, K]`, value `[B]`.
+    pub fn forward(&self, obs: Tensor<2>) -> (Tensor<2>, Tensor<1>) {
+        let [b, len] = obs.dims();
+        let k = (len - N_GLOBAL) / N_ROW;
+        let device = obs.device();
+        let global = obs.clone().narrow(1, 0, N_GLOBAL); // [B, 14]
+        let rows = obs.narrow(1, N_GLOBAL, k * N_ROW).reshape([b * k, N_ROW]); // [B·K, 12]
+        let h1 = self.station.dims()[0];
+        let r = self.row_in.forward(rows).reshape([b, k, h1]); // [B, K, H1]
+        let g = self.glob_in.forward(global.clone()).reshape([b, 1, h1]); // [B, 1, H1]
+        let mut flag = vec![0f32; k];
+        flag[k - 1] = 1.0;
+        let flag = Tensor::<3>::from_data(TensorData::new(flag, [1, k, 1]), &device);
+        let st = self.station.val().reshape([1, 1, h1]) * flag; // [1, K, H1]
+        let mut e = self.act(r + g + st).reshape([b * k, h1]); // [B·K, H1]
+        for l in &self.trunk {
+            e = self.act(l.forward(e));
+        }
+        let h = e.dims()[1];
+        let logits = self.pi_head.forward(e.clone()).reshape([b, k]); // [B, K]
+        let e = e.reshape([b, k, h]);
+        let mean = e.clone().mean_dim(1).reshape([b, h]);
+        let max = e.max_dim(1).reshape([b, h]);
+        let v = self
+            .value
+            .forward(Tensor::cat(vec![mean, max, global], 1))
+            .flatten::<1>(0, 1); // [B]
+        (logits, v)
+    }
+
+    fn macs(&self) -> usize {
+        let per_obj = (N_ROW + 1) * self.station.dims()[0]
+            + self
+                .trunk
+                .iter()
+                .map(|l| l.weight.dims().iter().product::<usize>())
+                .sum::<usize>()
+            + self.pi_head.weight.dims()[0];
+        51 * per_obj + N_GLOBAL * self.station.dims()[0] + self.value.macs()
+    }
+}
+
 /// A policy network of any supported architecture.
 #[derive(Module, Debug)]
 pub enum ActorCritic {
     /// Two separate MLPs over the flat observation.
     Mlp(MlpActorCritic),
+    /// One shared network per object row.
+    Objectwise(ObjectwiseActorCritic),
 }
 
 impl ActorCritic {
@@ -180,10 +307,9 @@ impl ActorCritic {
                     n_actions: na,
                 }))
             }
-            PolicyKind::Objectwise => Err(crate::Error::config(
-                "policy.kind",
-                "objectwise is not implemented yet",
-            )),
+            PolicyKind::Objectwise => Ok(ActorCritic::Objectwise(ObjectwiseActorCritic::new(
+                cfg, rng, device,
+            ))),
         }
     }
 
@@ -192,6 +318,7 @@ impl ActorCritic {
     pub fn forward(&self, obs: Tensor<2>) -> (Tensor<2>, Tensor<1>) {
         match self {
             ActorCritic::Mlp(m) => m.forward(obs),
+            ActorCritic::Objectwise(m) => m.forward(obs),
         }
     }
 
@@ -215,6 +342,7 @@ impl ActorCritic {
                 }
                 Ok(())
             }
+            ActorCritic::Objectwise(_) => Ok(()),
         }
     }
 
@@ -222,6 +350,7 @@ impl ActorCritic {
     pub fn macs(&self) -> usize {
         match self {
             ActorCritic::Mlp(m) => m.pi.macs() + m.vf.macs(),
+            ActorCritic::Objectwise(m) => m.macs(),
         }
     }
 }
@@ -230,6 +359,84 @@ impl ActorCritic {
 mod tests {
     use super::*;
     use rand::SeedableRng;
+
+    fn objectwise() -> ActorCritic {
+        let cfg = PolicyConfig {
+            kind: PolicyKind::Objectwise,
+            ..Default::default()
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        ActorCritic::new(&cfg, 50, &mut rng, &crate::ppo::default_device()).unwrap()
+    }
+
+    fn run(m: &ActorCritic, obs: Vec<f32>) -> (Vec<f32>, f32) {
+        let d = crate::ppo::default_device();
+        let n = obs.len();
+        let (l, v) = m.forward(Tensor::<2>::from_data(TensorData::new(obs, [1, n]), &d));
+        (
+            l.into_data().try_to_vec().unwrap(),
+            v.into_data().try_to_vec::<f32>().unwrap()[0],
+        )
+    }
+
+    #[test]
+    fn objectwise_is_permutation_equivariant_and_size_free() {
+        use crate::env::{AdrEnv, EnvConfig};
+        let m = objectwise();
+        let mut env = AdrEnv::new(EnvConfig::default(), 3).unwrap();
+        let a = crate::planner::valid_actions(env.action_masks())
+            .next()
+            .unwrap();
+        env.step(a);
+        let obs = env.observation();
+        let (l0, v0) = run(&m, obs.clone());
+        // permute the 50 debris rows (the station row stays last)
+        let perm: Vec<usize> = (0..50).map(|i| (i * 7 + 3) % 50).collect();
+        let mut p = obs.clone();
+        for (new, &old) in perm.iter().enumerate() {
+            p[14 + 12 * new..14 + 12 * (new + 1)]
+                .copy_from_slice(&obs[14 + 12 * old..14 + 12 * (old + 1)]);
+        }
+        let (l1, v1) = run(&m, p);
+        for (new, &old) in perm.iter().enumerate() {
+            assert!((l1[new] - l0[old]).abs() < 1e-6);
+        }
+        assert!((l1[50] - l0[50]).abs() < 1e-6);
+        assert!((v1 - v0).abs() < 1e-5, "{v1} vs {v0}");
+        // the same network runs on 20 and 100 debris
+        for n in [20usize, 100] {
+            let env = AdrEnv::new(
+                EnvConfig {
+                    n_debris: n,
+                    ..Default::default()
+                },
+                1,
+            )
+            .unwrap();
+            let (l, v) = run(&m, env.observation());
+            assert_eq!(l.len(), n + 1);
+            assert!(v.is_finite() && l.iter().all(|x| x.is_finite()));
+            assert!(m.check_debris(n).is_ok());
+        }
+    }
+
+    #[test]
+    fn the_mlp_refuses_other_field_sizes_naming_them() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let m = ActorCritic::new(
+            &PolicyConfig::default(),
+            50,
+            &mut rng,
+            &crate::ppo::default_device(),
+        )
+        .unwrap();
+        let e = m.check_debris(20).unwrap_err().to_string();
+        assert!(
+            e.contains("50 debris") && e.contains("20 debris") && e.contains("626"),
+            "{e}"
+        );
+        assert!(m.check_debris(50).is_ok());
+    }
 
     #[test]
     fn orthogonal_rows_or_columns_are_orthonormal_times_gain() {
