@@ -323,16 +323,16 @@ impl EnvConfig {
             return Err(Error::config(f("kappa_m_s_per_h"), "must be >= 0"));
         }
         positive(&f("min_drift_offset_km"), self.min_drift_offset_km)?;
-        if !(self.stand_off_km >= 0.0) {
+        if self.stand_off_km.is_nan() || self.stand_off_km < 0.0 {
             return Err(Error::config(f("stand_off_km"), "must be >= 0"));
         }
-        if !(self.se_semi_major_km >= 0.0) {
+        if self.se_semi_major_km.is_nan() || self.se_semi_major_km < 0.0 {
             return Err(Error::config(f("se_semi_major_km"), "must be >= 0"));
         }
-        if !(self.n_term_orbits >= 0.0) {
+        if self.n_term_orbits.is_nan() || self.n_term_orbits < 0.0 {
             return Err(Error::config(f("n_term_orbits"), "must be >= 0"));
         }
-        if !(self.refuel_dwell_h >= 0.0) {
+        if self.refuel_dwell_h.is_nan() || self.refuel_dwell_h < 0.0 {
             return Err(Error::config(f("refuel_dwell_h"), "must be >= 0"));
         }
         if !self.reward_visit.is_finite() || !self.reward_refuel.is_finite() {

@@ -185,7 +185,7 @@ proptest! {
         let dv_max = e.mission().dv_max_km_s;
         let duration = e.mission().duration_s;
         let mut steps = 0;
-        let mut visited_before = vec![false; 50];
+        let mut visited_before = [false; 50];
         while !e.is_done() {
             let Some(a) = p.act(&e) else { break };
             prop_assert!(e.action_masks()[a]);
@@ -201,8 +201,8 @@ proptest! {
             if a == 50 {
                 prop_assert_eq!(e.dv_rem_km_s(), dv_max);
             }
-            for k in 0..50 {
-                if visited_before[k] {
+            for (k, &was) in visited_before.iter().enumerate() {
+                if was {
                     prop_assert!(e.visited()[k] && !e.action_masks()[k]);
                 }
             }

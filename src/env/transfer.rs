@@ -109,6 +109,7 @@ pub struct PairEvaluation {
 /// `chaser` gives the plane and radius of the chaser orbit, `u_c_rad` its argument of latitude at
 /// `t_now_s`; the target's phase is `target.u0_rad + n_t·t`. `extra_s` is added to the duration
 /// for the time feasibility test only (the refuel dwell).
+#[allow(clippy::too_many_arguments)]
 pub fn evaluate_pair(
     p: &Physics,
     chaser: &CircularOrbit,

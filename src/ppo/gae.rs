@@ -29,7 +29,9 @@ pub fn compute_gae(
             && advantages.len() == len
             && returns.len() == len
     );
-    assert!(last_values.len() == n_envs && last_dones.len() == n_envs && len % n_envs == 0);
+    assert!(
+        last_values.len() == n_envs && last_dones.len() == n_envs && len.is_multiple_of(n_envs)
+    );
     let n_steps = len / n_envs;
     for e in 0..n_envs {
         let mut last_gae = 0.0f32;

@@ -273,6 +273,7 @@ impl ObjectwiseActorCritic {
 
 /// A policy network of any supported architecture.
 #[derive(Module, Debug)]
+#[allow(clippy::large_enum_variant)] // one network per process: boxing buys nothing
 pub enum ActorCritic {
     /// Two separate MLPs over the flat observation.
     Mlp(MlpActorCritic),

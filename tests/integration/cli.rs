@@ -270,3 +270,32 @@ fn adr_train_smoke_run_resume_and_eval_of_its_checkpoint() {
     let o = train_bin().arg("--config").arg(&cfg).output().unwrap();
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("learning_rat"));
 }
+
+#[test]
+fn shipped_configs_parse_and_validate() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            let c = adr::ppo::TrainConfig::from_toml(&std::fs::read_to_string(&p).unwrap(), &p)
+                .unwrap();
+            c.validate()
+                .unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            n += 1;
+        }
+    }
+    assert!(n >= 4);
+    let nominal = adr::ppo::TrainConfig::from_toml(
+        &std::fs::read_to_string(dir.join("nominal.toml")).unwrap(),
+        &dir,
+    )
+    .unwrap();
+    assert_eq!(nominal.total_steps, 1_000_000);
+    let rand = adr::ppo::TrainConfig::from_toml(
+        &std::fs::read_to_string(dir.join("randomized.toml")).unwrap(),
+        &dir,
+    )
+    .unwrap();
+    assert!(rand.env.randomize && rand.total_steps == 5_500_000);
+}

@@ -9,10 +9,19 @@ use adr::ppo::{TrainConfig, checkpoint};
 use burn::module::Module;
 
 fn tiny(dir: &std::path::Path) -> TrainConfig {
-    let mut c = TrainConfig::default();
-    c.env = EnvConfig {
-        n_debris: 10,
-        scenario: Scenario::ReducedTime,
+    let mut c = TrainConfig {
+        env: EnvConfig {
+            n_debris: 10,
+            scenario: Scenario::ReducedTime,
+            ..Default::default()
+        },
+        total_steps: 2048,
+        run_dir: dir.to_path_buf(),
+        checkpoint_every: 1_000_000,
+        eval_every: 0,
+        eval_episodes: 8,
+        eval_scenarios: vec![Scenario::ReducedTime],
+        seed: 3,
         ..Default::default()
     };
     c.ppo.n_envs = 4;
@@ -22,13 +31,6 @@ fn tiny(dir: &std::path::Path) -> TrainConfig {
     c.ppo.learning_rate = 1e-3;
     c.ppo.ent_coef = 0.01;
     c.policy.hidden = vec![64, 64];
-    c.total_steps = 2048;
-    c.run_dir = dir.to_path_buf();
-    c.checkpoint_every = 1_000_000;
-    c.eval_every = 0;
-    c.eval_episodes = 8;
-    c.eval_scenarios = vec![Scenario::ReducedTime];
-    c.seed = 3;
     c
 }
 
