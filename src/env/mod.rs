@@ -97,7 +97,9 @@ pub struct AdrEnv {
     n_refuel: usize,
     steps: usize,
     done: bool,
-    transfers: Vec<Transfer>,
+    /// The full transfer table of the current state, computed on first use (the mask alone is
+    /// cheaper: its scan stops at the first feasible option, which is what search rollouts need).
+    transfers: std::cell::OnceCell<Vec<Transfer>>,
     mask: Vec<bool>,
     rng: ChaCha8Rng,
 }
@@ -125,7 +127,7 @@ impl AdrEnv {
             n_refuel: 0,
             steps: 0,
             done: false,
-            transfers: vec![Transfer::SKIPPED; cfg.n_debris + 1],
+            transfers: std::cell::OnceCell::new(),
             mask: vec![false; cfg.n_debris + 1],
             cfg,
             tables,
@@ -179,30 +181,49 @@ impl AdrEnv {
         self.refresh();
     }
 
-    /// Recompute the transfer table and the mask for the current state.
+    /// Recompute the mask for the current state and forget the transfer table.
     fn refresh(&mut self) {
+        self.transfers = std::cell::OnceCell::new();
         let tables = &*self.tables;
+        let phys = &tables.phys;
+        if phys.reserve_return {
+            // the reserve test needs the chosen option's Δv: compute the full table
+            let tr = self.compute_transfers();
+            let n = self.cfg.n_debris;
+            for b in 0..=n {
+                self.mask[b] = if b < n {
+                    !self.visited[b] && tr[b].feasible && self.dv_rem - tr[b].dv_km_s >= tables.objects[b].lb_return
+                } else {
+                    self.since_refuel >= 1 && tr[b].feasible
+                };
+            }
+            let _ = self.transfers.set(tr);
+            return;
+        }
         let row = tables.row(self.at);
         let n = self.cfg.n_debris;
         let t_rem = self.t_rem_s();
-        let phys = &tables.phys;
         for b in 0..=n {
-            let tr = if b < n && self.visited[b] {
-                Transfer::SKIPPED
-            } else {
-                let extra = if b == n { phys.refuel_dwell_s } else { 0.0 };
-                row.evaluate(tables, b, self.t, self.dv_rem, t_rem, extra)
-            };
-            self.transfers[b] = tr;
             self.mask[b] = if b < n {
-                !self.visited[b]
-                    && tr.feasible
-                    && (!phys.reserve_return
-                        || self.dv_rem - tr.dv_km_s >= tables.objects[b].lb_return)
+                !self.visited[b] && row.feasible(tables, b, self.t, self.dv_rem, t_rem, 0.0)
             } else {
-                self.since_refuel >= 1 && tr.feasible
+                self.since_refuel >= 1 && row.feasible(tables, b, self.t, self.dv_rem, t_rem, phys.refuel_dwell_s)
             };
         }
+    }
+
+    fn transfer_to(&self, b: usize) -> Transfer {
+        let tables = &*self.tables;
+        let n = self.cfg.n_debris;
+        if b < n && self.visited[b] {
+            return Transfer::SKIPPED;
+        }
+        let extra = if b == n { tables.phys.refuel_dwell_s } else { 0.0 };
+        tables.row(self.at).evaluate(tables, b, self.t, self.dv_rem, self.t_rem_s(), extra)
+    }
+
+    fn compute_transfers(&self) -> Vec<Transfer> {
+        (0..=self.cfg.n_debris).map(|b| self.transfer_to(b)).collect()
     }
 
     /// Take action `a` (0..N−1: debris a; N: refuel). An action outside the mask (or out of
@@ -218,7 +239,7 @@ impl AdrEnv {
                 info: self.info(0.0, 0.0, f64::NAN, PlaneMode::A, true),
             };
         }
-        let tr = self.transfers[a];
+        let tr = self.transfers.get().map_or_else(|| self.transfer_to(a), |t| t[a]);
         let (r_p, mode) = self
             .tables
             .row(self.at)
@@ -286,7 +307,7 @@ impl AdrEnv {
 
     /// The transfer table of the current state: what each action would cost (visited debris: [`Transfer::SKIPPED`]).
     pub fn transfers(&self) -> &[Transfer] {
-        &self.transfers
+        self.transfers.get_or_init(|| self.compute_transfers())
     }
 
     /// Write the observation of spec §5.5 into `out`.
@@ -330,7 +351,7 @@ impl AdrEnv {
                 row[0] = 1.0;
                 continue;
             }
-            let tr = &self.transfers[k];
+            let tr = &self.transfers()[k];
             let (su, cu) = (obj.orbit.u0_rad + obj.n * self.t - u_c).sin_cos();
             let vals = [
                 f(if k < n { self.visited[k] } else { refuel_ok }),

@@ -565,6 +565,49 @@ impl Row {
         }
     }
 
+    /// Whether any option to target `b` fits the resources; the same test as
+    /// [`evaluate`](Self::evaluate)'s `feasible`, stopping at the first option that fits.
+    #[inline]
+    pub fn feasible(&self, tables: &FieldTables, b: usize, t_s: f64, dv_rem: f64, t_rem: f64, extra_s: f64) -> bool {
+        let ca = &tables.objects[self.from];
+        let c_n = tables.n_candidates();
+        let pair = &self.pairs[b];
+        let g = &pair.geom;
+        let dv_lim = dv_rem + DV_TOL;
+        let t_lim = t_rem + T_TOL - extra_s;
+        let cands = &self.cands[b * c_n..(b + 1) * c_n];
+        let u_a = ca.orbit.u0_rad + ca.n * t_s;
+        let (m0, m1, w) = if g.coplanar {
+            (0.0, 0.0, 0.0)
+        } else {
+            let m0 = orbit::wrap_fast(g.u_node_chaser_rad - u_a, PI, 1.0 / PI);
+            (m0, orbit::wrap_fast(g.u_node_chaser_rad - (u_a + PI), PI, 1.0 / PI), m0 / ca.n)
+        };
+        let phi_a = pair.dn * t_s;
+        let phi_b = pair.dn * (t_s + w);
+        for s in cands {
+            if !s.valid || s.fixed_t > t_lim {
+                continue;
+            }
+            if s.dv_a <= dv_lim {
+                let x = s.k - phi_a;
+                let tau = orbit::wrap_fast(if s.below { -x } else { x }, TWO_PI, INV_TWO_PI) * s.inv_rho;
+                let m = if s.leg1 { m1 } else { m0 };
+                if (g.coplanar || m * s.inv_np <= tau) && tau + s.fixed_t <= t_lim {
+                    return true;
+                }
+            }
+            if s.dv_b <= dv_lim {
+                let x = s.k - phi_b;
+                let tau = orbit::wrap_fast(if s.below { -x } else { x }, TWO_PI, INV_TWO_PI) * s.inv_rho;
+                if w + tau + s.fixed_t <= t_lim {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
     /// Phasing radius (km) and mode of option `option` to target `b`.
     pub fn option_detail(&self, tables: &FieldTables, b: usize, option: u16) -> (f64, PlaneMode) {
         let c_n = tables.n_candidates();
