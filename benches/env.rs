@@ -16,7 +16,8 @@ fn env_step(c: &mut Criterion) {
     let cfg = EnvConfig::default();
     let mut g = c.benchmark_group("env");
     // a step from a state whose transfer row is already cached (as in search, where clones share it)
-    let base = AdrEnv::new(cfg.clone(), 1).unwrap();
+    let mut base = AdrEnv::new(cfg.clone(), 1).unwrap();
+    base.set_eager_transfers(true); // as the vectorized env runs it: every observation is read
     let a0 = valid_actions(base.action_masks()).next().unwrap();
     let mut warm = base.clone();
     warm.step(a0);
@@ -38,6 +39,7 @@ fn env_step(c: &mut Criterion) {
         b.iter_batched(
             || {
                 let mut e = AdrEnv::new(cfg.clone(), 0).unwrap();
+                e.set_eager_transfers(true);
                 e.reset_with(&field, cfg.mission());
                 e
             },

@@ -101,6 +101,7 @@ pub struct AdrEnv {
     /// cheaper: its scan stops at the first feasible option, which is what search rollouts need).
     transfers: std::cell::OnceCell<Vec<Transfer>>,
     mask: Vec<bool>,
+    eager: bool,
     rng: ChaCha8Rng,
 }
 
@@ -129,6 +130,7 @@ impl AdrEnv {
             done: false,
             transfers: std::cell::OnceCell::new(),
             mask: vec![false; cfg.n_debris + 1],
+            eager: false,
             cfg,
             tables,
             rng,
@@ -186,13 +188,16 @@ impl AdrEnv {
         self.transfers = std::cell::OnceCell::new();
         let tables = &*self.tables;
         let phys = &tables.phys;
-        if phys.reserve_return {
-            // the reserve test needs the chosen option's Δv: compute the full table
+        if phys.reserve_return || self.eager {
+            // the reserve test needs the chosen option's Δv, and an eager env wants the table
             let tr = self.compute_transfers();
             let n = self.cfg.n_debris;
             for b in 0..=n {
                 self.mask[b] = if b < n {
-                    !self.visited[b] && tr[b].feasible && self.dv_rem - tr[b].dv_km_s >= tables.objects[b].lb_return
+                    !self.visited[b]
+                        && tr[b].feasible
+                        && (!phys.reserve_return
+                            || self.dv_rem - tr[b].dv_km_s >= tables.objects[b].lb_return)
                 } else {
                     self.since_refuel >= 1 && tr[b].feasible
                 };
@@ -207,7 +212,8 @@ impl AdrEnv {
             self.mask[b] = if b < n {
                 !self.visited[b] && row.feasible(tables, b, self.t, self.dv_rem, t_rem, 0.0)
             } else {
-                self.since_refuel >= 1 && row.feasible(tables, b, self.t, self.dv_rem, t_rem, phys.refuel_dwell_s)
+                self.since_refuel >= 1
+                    && row.feasible(tables, b, self.t, self.dv_rem, t_rem, phys.refuel_dwell_s)
             };
         }
     }
@@ -218,12 +224,20 @@ impl AdrEnv {
         if b < n && self.visited[b] {
             return Transfer::SKIPPED;
         }
-        let extra = if b == n { tables.phys.refuel_dwell_s } else { 0.0 };
-        tables.row(self.at).evaluate(tables, b, self.t, self.dv_rem, self.t_rem_s(), extra)
+        let extra = if b == n {
+            tables.phys.refuel_dwell_s
+        } else {
+            0.0
+        };
+        tables
+            .row(self.at)
+            .evaluate(tables, b, self.t, self.dv_rem, self.t_rem_s(), extra)
     }
 
     fn compute_transfers(&self) -> Vec<Transfer> {
-        (0..=self.cfg.n_debris).map(|b| self.transfer_to(b)).collect()
+        (0..=self.cfg.n_debris)
+            .map(|b| self.transfer_to(b))
+            .collect()
     }
 
     /// Take action `a` (0..N−1: debris a; N: refuel). An action outside the mask (or out of
@@ -239,7 +253,10 @@ impl AdrEnv {
                 info: self.info(0.0, 0.0, f64::NAN, PlaneMode::A, true),
             };
         }
-        let tr = self.transfers.get().map_or_else(|| self.transfer_to(a), |t| t[a]);
+        let tr = self
+            .transfers
+            .get()
+            .map_or_else(|| self.transfer_to(a), |t| t[a]);
         let (r_p, mode) = self
             .tables
             .row(self.at)
@@ -293,6 +310,14 @@ impl AdrEnv {
             n_refuel: self.n_refuel,
             invalid_action,
         }
+    }
+
+    /// Compute the full transfer table at every step (and the mask from it) instead of on first
+    /// use. Right when every step's observation is read (training); the default (lazy) suits
+    /// search, whose rollouts read only the mask.
+    pub fn set_eager_transfers(&mut self, eager: bool) {
+        self.eager = eager;
+        self.refresh();
     }
 
     /// The action mask (spec §5.2), length N+1.

@@ -568,7 +568,15 @@ impl Row {
     /// Whether any option to target `b` fits the resources; the same test as
     /// [`evaluate`](Self::evaluate)'s `feasible`, stopping at the first option that fits.
     #[inline]
-    pub fn feasible(&self, tables: &FieldTables, b: usize, t_s: f64, dv_rem: f64, t_rem: f64, extra_s: f64) -> bool {
+    pub fn feasible(
+        &self,
+        tables: &FieldTables,
+        b: usize,
+        t_s: f64,
+        dv_rem: f64,
+        t_rem: f64,
+        extra_s: f64,
+    ) -> bool {
         let ca = &tables.objects[self.from];
         let c_n = tables.n_candidates();
         let pair = &self.pairs[b];
@@ -581,7 +589,11 @@ impl Row {
             (0.0, 0.0, 0.0)
         } else {
             let m0 = orbit::wrap_fast(g.u_node_chaser_rad - u_a, PI, 1.0 / PI);
-            (m0, orbit::wrap_fast(g.u_node_chaser_rad - (u_a + PI), PI, 1.0 / PI), m0 / ca.n)
+            (
+                m0,
+                orbit::wrap_fast(g.u_node_chaser_rad - (u_a + PI), PI, 1.0 / PI),
+                m0 / ca.n,
+            )
         };
         let phi_a = pair.dn * t_s;
         let phi_b = pair.dn * (t_s + w);
@@ -591,7 +603,8 @@ impl Row {
             }
             if s.dv_a <= dv_lim {
                 let x = s.k - phi_a;
-                let tau = orbit::wrap_fast(if s.below { -x } else { x }, TWO_PI, INV_TWO_PI) * s.inv_rho;
+                let tau =
+                    orbit::wrap_fast(if s.below { -x } else { x }, TWO_PI, INV_TWO_PI) * s.inv_rho;
                 let m = if s.leg1 { m1 } else { m0 };
                 if (g.coplanar || m * s.inv_np <= tau) && tau + s.fixed_t <= t_lim {
                     return true;
@@ -599,7 +612,8 @@ impl Row {
             }
             if s.dv_b <= dv_lim {
                 let x = s.k - phi_b;
-                let tau = orbit::wrap_fast(if s.below { -x } else { x }, TWO_PI, INV_TWO_PI) * s.inv_rho;
+                let tau =
+                    orbit::wrap_fast(if s.below { -x } else { x }, TWO_PI, INV_TWO_PI) * s.inv_rho;
                 if w + tau + s.fixed_t <= t_lim {
                     return true;
                 }

@@ -82,7 +82,11 @@ impl VecEnv {
             return Err(crate::Error::config("n_envs", "must be at least 1"));
         }
         let envs = (0..n_envs)
-            .map(|i| AdrEnv::new(cfg.clone(), env_seed(seed, i)))
+            .map(|i| {
+                let mut e = AdrEnv::new(cfg.clone(), env_seed(seed, i))?;
+                e.set_eager_transfers(true);
+                Ok(e)
+            })
             .collect::<Result<Vec<_>>>()?;
         let os = obs_size(cfg.n_debris);
         let na = cfg.n_debris + 1;
