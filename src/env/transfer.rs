@@ -302,6 +302,46 @@ pub struct PairStatic {
     pub dn: f64,
 }
 
+/// Time-dependent terms of one (chaser object, target) pair at one time.
+struct Phase {
+    coplanar: bool,
+    /// Chaser angle to the next node from the current orbit, rad.
+    m0: f64,
+    /// The same after a Hohmann half-ellipse (π further), rad.
+    m1: f64,
+    /// Mode-B wait for the node, s.
+    w: f64,
+    /// (n_t − n_c)·t.
+    phi_a: f64,
+    /// (n_t − n_c)·(t + w).
+    phi_b: f64,
+}
+
+impl Phase {
+    #[inline]
+    fn tau(s: &CandStatic, phi: f64) -> f64 {
+        let x = s.k - phi;
+        orbit::wrap_fast(if s.below { -x } else { x }, TWO_PI, INV_TWO_PI) * s.inv_rho
+    }
+
+    /// Duration of mode A, or `None` when the coast holds no node crossing (or the radius is invalid).
+    #[inline]
+    fn dt_a(&self, s: &CandStatic) -> Option<f64> {
+        if !s.valid {
+            return None;
+        }
+        let tau = Self::tau(s, self.phi_a);
+        let m = if s.leg1 { self.m1 } else { self.m0 };
+        (self.coplanar || m * s.inv_np <= tau).then_some(tau + s.fixed_t)
+    }
+
+    /// Duration of mode B (always valid for a valid radius).
+    #[inline]
+    fn dt_b(&self, s: &CandStatic) -> f64 {
+        self.w + Self::tau(s, self.phi_b) + s.fixed_t
+    }
+}
+
 /// All pairs from one chaser object, computed when the chaser first sits on that object.
 #[derive(Clone, Debug)]
 pub struct Row {
@@ -499,23 +539,8 @@ impl Row {
         t_rem: f64,
         extra_s: f64,
     ) -> Transfer {
-        let ca = &tables.objects[self.from];
         let c_n = tables.n_candidates();
-        let pair = &self.pairs[b];
-        let g = &pair.geom;
-        let u_a = ca.orbit.u0_rad + ca.n * t_s;
-        let (m0, m1, w) = if g.coplanar {
-            (0.0, 0.0, 0.0)
-        } else {
-            let m0 = orbit::wrap_fast(g.u_node_chaser_rad - u_a, PI, 1.0 / PI);
-            (
-                m0,
-                orbit::wrap_fast(g.u_node_chaser_rad - (u_a + PI), PI, 1.0 / PI),
-                m0 / ca.n,
-            )
-        };
-        let phi_a = pair.dn * t_s;
-        let phi_b = pair.dn * (t_s + w);
+        let ph = self.phase(tables, b, t_s);
         let kappa = tables.phys.kappa;
         let dv_lim = dv_rem + DV_TOL;
         let t_lim = t_rem + T_TOL - extra_s;
@@ -532,25 +557,14 @@ impl Row {
             }
         };
         for (c, s) in cands.iter().enumerate() {
-            if !s.valid {
-                continue;
-            }
-            let x = s.k - phi_a;
-            let tau =
-                orbit::wrap_fast(if s.below { -x } else { x }, TWO_PI, INV_TWO_PI) * s.inv_rho;
-            let m = if s.leg1 { m1 } else { m0 };
-            if g.coplanar || m * s.inv_np <= tau {
-                consider(c, s.dv_a, tau + s.fixed_t);
+            if let Some(dt) = ph.dt_a(s) {
+                consider(c, s.dv_a, dt);
             }
         }
         for (c, s) in cands.iter().enumerate() {
-            if !s.valid {
-                continue;
+            if s.valid {
+                consider(c_n + c, s.dv_b, ph.dt_b(s));
             }
-            let x = s.k - phi_b;
-            let tau =
-                orbit::wrap_fast(if s.below { -x } else { x }, TWO_PI, INV_TWO_PI) * s.inv_rho;
-            consider(c_n + c, s.dv_b, w + tau + s.fixed_t);
         }
         let (feasible, pick) = if best.3 != u16::MAX {
             (true, best)
@@ -577,13 +591,24 @@ impl Row {
         t_rem: f64,
         extra_s: f64,
     ) -> bool {
-        let ca = &tables.objects[self.from];
         let c_n = tables.n_candidates();
-        let pair = &self.pairs[b];
-        let g = &pair.geom;
         let dv_lim = dv_rem + DV_TOL;
         let t_lim = t_rem + T_TOL - extra_s;
-        let cands = &self.cands[b * c_n..(b + 1) * c_n];
+        let ph = self.phase(tables, b, t_s);
+        self.cands[b * c_n..(b + 1) * c_n].iter().any(|s| {
+            s.valid
+                && s.fixed_t <= t_lim
+                && ((s.dv_a <= dv_lim && ph.dt_a(s).is_some_and(|dt| dt <= t_lim))
+                    || (s.dv_b <= dv_lim && ph.dt_b(s) <= t_lim))
+        })
+    }
+
+    /// The time-dependent terms shared by every option to target `b` at time `t_s`.
+    #[inline]
+    fn phase(&self, tables: &FieldTables, b: usize, t_s: f64) -> Phase {
+        let ca = &tables.objects[self.from];
+        let pair = &self.pairs[b];
+        let g = &pair.geom;
         let u_a = ca.orbit.u0_rad + ca.n * t_s;
         let (m0, m1, w) = if g.coplanar {
             (0.0, 0.0, 0.0)
@@ -595,31 +620,14 @@ impl Row {
                 m0 / ca.n,
             )
         };
-        let phi_a = pair.dn * t_s;
-        let phi_b = pair.dn * (t_s + w);
-        for s in cands {
-            if !s.valid || s.fixed_t > t_lim {
-                continue;
-            }
-            if s.dv_a <= dv_lim {
-                let x = s.k - phi_a;
-                let tau =
-                    orbit::wrap_fast(if s.below { -x } else { x }, TWO_PI, INV_TWO_PI) * s.inv_rho;
-                let m = if s.leg1 { m1 } else { m0 };
-                if (g.coplanar || m * s.inv_np <= tau) && tau + s.fixed_t <= t_lim {
-                    return true;
-                }
-            }
-            if s.dv_b <= dv_lim {
-                let x = s.k - phi_b;
-                let tau =
-                    orbit::wrap_fast(if s.below { -x } else { x }, TWO_PI, INV_TWO_PI) * s.inv_rho;
-                if w + tau + s.fixed_t <= t_lim {
-                    return true;
-                }
-            }
+        Phase {
+            coplanar: g.coplanar,
+            m0,
+            m1,
+            w,
+            phi_a: pair.dn * t_s,
+            phi_b: pair.dn * (t_s + w),
         }
-        false
     }
 
     /// Phasing radius (km) and mode of option `option` to target `b`.

@@ -192,6 +192,19 @@ pub fn param_ids<M: Module>(module: &M) -> Vec<(ParamId, usize)> {
     v.0
 }
 
+/// Call the const-generic `f::<D>(args)` for a runtime rank 1–4.
+macro_rules! by_rank {
+    ($r:expr, $f:ident($($a:expr),*)) => {
+        match $r {
+            1 => $f::<1>($($a),*),
+            2 => $f::<2>($($a),*),
+            3 => $f::<3>($($a),*),
+            4 => $f::<4>($($a),*),
+            r => panic!("parameter rank {r}"),
+        }
+    };
+}
+
 fn sq_norm<const D: usize>(g: &GradientsParams, id: ParamId) -> f64 {
     g.get::<D>(id).map_or(0.0, |t| {
         t.square()
@@ -222,24 +235,13 @@ pub fn clip_global_norm(
 ) -> f64 {
     let total: f64 = ids
         .iter()
-        .map(|&(id, r)| match r {
-            1 => sq_norm::<1>(grads, id),
-            2 => sq_norm::<2>(grads, id),
-            3 => sq_norm::<3>(grads, id),
-            4 => sq_norm::<4>(grads, id),
-            _ => panic!("parameter rank {r}"),
-        })
+        .map(|&(id, r)| by_rank!(r, sq_norm(grads, id)))
         .sum::<f64>()
         .sqrt();
     let coef = max_norm / (total + 1e-6);
     if coef < 1.0 {
         for &(id, r) in ids {
-            match r {
-                1 => scale::<1>(grads, id, coef as f32),
-                2 => scale::<2>(grads, id, coef as f32),
-                3 => scale::<3>(grads, id, coef as f32),
-                _ => scale::<4>(grads, id, coef as f32),
-            }
+            by_rank!(r, scale(grads, id, coef as f32));
         }
     }
     total
