@@ -299,3 +299,22 @@ fn shipped_configs_parse_and_validate() {
     .unwrap();
     assert!(rand.env.randomize && rand.total_steps == 5_500_000);
 }
+
+#[test]
+fn results_do_not_depend_on_the_thread_count() {
+    let d = tempfile::tempdir().unwrap();
+    let run = |threads: &str, out: &str| {
+        let o = eval_bin()
+            .args(["--planners", "greedy-ratio,mcts", "--scenarios", "fuel", "--cases", "4", "--mcts-simulations", "30", "--no-plots", "--threads", threads, "--out"])
+            .arg(d.path().join(out))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let mut r = adr::eval::report::read_cases_csv(&d.path().join(out).join("cases.csv")).unwrap();
+        for x in &mut r {
+            x.seconds = 0.0;
+        }
+        r
+    };
+    assert_eq!(run("1", "one"), run("2", "two"));
+}
