@@ -416,13 +416,14 @@ impl FieldTables {
                 let valid = (rp - rt).abs() >= phys.min_drift_offset_km
                     && rp >= phys.band_lo_km - 1e-9
                     && rp <= phys.band_hi_km + 1e-9;
+                let vp = orbit::v_circ(mu, rp);
                 offset_static.push([
                     rp,
                     if valid { 1.0 } else { 0.0 },
                     orbit::hohmann_tof(mu, rp, rt),
-                    orbit::hohmann_dv(mu, rp, rt),
-                    orbit::mean_motion(mu, rp),
-                    orbit::v_circ(mu, rp),
+                    orbit::hohmann_dv_with_speeds(vp, t.v, rp, rt),
+                    vp / rp,
+                    vp,
                 ]);
             }
         }
@@ -476,13 +477,14 @@ impl FieldTables {
                         ra
                     };
                     let valid = (rp - rt).abs() >= p.min_drift_offset_km;
+                    let vp = orbit::v_circ(mu, rp);
                     (
                         rp,
                         valid,
                         orbit::hohmann_tof(mu, rp, rt),
-                        orbit::hohmann_dv(mu, rp, rt),
-                        orbit::mean_motion(mu, rp),
-                        orbit::v_circ(mu, rp),
+                        orbit::hohmann_dv_with_speeds(vp, tb.v, rp, rt),
+                        vp / rp,
+                        vp,
                     )
                 };
                 if !valid {
@@ -493,7 +495,7 @@ impl FieldTables {
                 let (t1, dvh1) = if leg1 {
                     (
                         orbit::hohmann_tof(mu, ra, rp),
-                        orbit::hohmann_dv(mu, ra, rp),
+                        orbit::hohmann_dv_with_speeds(ca.v, vp, ra, rp),
                     )
                 } else {
                     (0.0, 0.0)

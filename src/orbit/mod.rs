@@ -55,6 +55,13 @@ pub fn hohmann_dv(mu: f64, r1_km: f64, r2_km: f64) -> f64 {
     a + b
 }
 
+/// [`hohmann_dv`] when the circular speeds `v1 = v(r1)`, `v2 = v(r2)` (km/s) are already known.
+#[inline]
+pub fn hohmann_dv_with_speeds(v1: f64, v2: f64, r1_km: f64, r2_km: f64) -> f64 {
+    let s = r1_km + r2_km;
+    (v1 * ((2.0 * r2_km / s).sqrt() - 1.0)).abs() + (v2 * (1.0 - (2.0 * r1_km / s).sqrt())).abs()
+}
+
 /// Time of flight (s) of a Hohmann half-ellipse between circular radii.
 #[inline]
 pub fn hohmann_tof(mu: f64, r1_km: f64, r2_km: f64) -> f64 {
@@ -251,6 +258,11 @@ mod tests {
         close(b, 1.466839, 5e-7);
         close(a + b, 3.892608, 5e-7);
         close(hohmann_tof(MU, 6678.0, 42164.0) / HOUR_S, 5.275014, 5e-7);
+        let (v7, v8) = (v_circ(MU, r(700.0)), v_circ(MU, r(800.0)));
+        assert_eq!(
+            hohmann_dv_with_speeds(v7, v8, r(700.0), r(800.0)),
+            hohmann_dv(MU, r(700.0), r(800.0))
+        );
         // symmetric in direction
         close(
             hohmann_dv(MU, r(800.0), r(700.0)),

@@ -305,12 +305,26 @@ fn results_do_not_depend_on_the_thread_count() {
     let d = tempfile::tempdir().unwrap();
     let run = |threads: &str, out: &str| {
         let o = eval_bin()
-            .args(["--planners", "greedy-ratio,mcts", "--scenarios", "fuel", "--cases", "4", "--mcts-simulations", "30", "--no-plots", "--threads", threads, "--out"])
+            .args([
+                "--planners",
+                "greedy-ratio,mcts",
+                "--scenarios",
+                "fuel",
+                "--cases",
+                "4",
+                "--mcts-simulations",
+                "30",
+                "--no-plots",
+                "--threads",
+                threads,
+                "--out",
+            ])
             .arg(d.path().join(out))
             .output()
             .unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let mut r = adr::eval::report::read_cases_csv(&d.path().join(out).join("cases.csv")).unwrap();
+        let mut r =
+            adr::eval::report::read_cases_csv(&d.path().join(out).join("cases.csv")).unwrap();
         for x in &mut r {
             x.seconds = 0.0;
         }
