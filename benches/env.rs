@@ -100,5 +100,23 @@ fn planners(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, env_step, planners);
+/// One MCTS decision (200 simulations) from the start of the nominal case.
+fn mcts_decision(c: &mut Criterion) {
+    let cfg = EnvConfig::default();
+    let field = DebrisField::from_seed(1000, &cfg);
+    let mut g = c.benchmark_group("mcts decision");
+    g.sample_size(20).throughput(Throughput::Elements(200));
+    let mut e = AdrEnv::new(cfg.clone(), 0).unwrap();
+    e.reset_with(&field, cfg.mission());
+    g.bench_function("200 simulations at reset", |b| {
+        b.iter(|| {
+            let mut m = Mcts::new(MctsConfig::default());
+            m.begin_episode(1000);
+            black_box(m.act(&e))
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, env_step, planners, mcts_decision);
 criterion_main!(benches);

@@ -332,3 +332,32 @@ fn results_do_not_depend_on_the_thread_count() {
     };
     assert_eq!(run("1", "one"), run("2", "two"));
 }
+
+/// The committed results table is reproducible: the shipped checkpoints on the first cases give
+/// the committed numbers (all but wall seconds) exactly.
+#[test]
+fn committed_results_reproduce() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let committed = adr::eval::report::read_cases_csv(&root.join("results/cases.csv")).unwrap();
+    let d = tempfile::tempdir().unwrap();
+    let o = eval_bin()
+        .current_dir(root)
+        .args(["checkpoints/nominal", "checkpoints/objectwise-nominal", "--planners", "greedy-ratio", "--scenarios", "nominal,fuel", "--cases", "3", "--no-plots", "--out"])
+        .arg(d.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let fresh = adr::eval::report::read_cases_csv(&d.path().join("cases.csv")).unwrap();
+    assert_eq!(fresh.len(), 2 * 3 * 3);
+    for r in &fresh {
+        let c = committed
+            .iter()
+            .find(|c| c.scenario == r.scenario && c.planner == r.planner && c.case_index == r.case_index)
+            .unwrap_or_else(|| panic!("no committed row for {} {} {}", r.scenario, r.planner, r.case_index));
+        let mut a = r.clone();
+        let mut b = c.clone();
+        a.seconds = 0.0;
+        b.seconds = 0.0;
+        assert_eq!(a, b);
+    }
+}
