@@ -222,13 +222,12 @@ pub fn write_all(dir: &Path, results: &[CaseResult]) -> Result<()> {
             })
             .collect();
         let title = format!("Debris visited, {s} scenario (box: quartiles, x: mean)");
-        draw_both!(&pdir, format!("visits_{s}"), (960, 540), |root| draw_boxes(
-            &root,
-            &title,
-            "debris visited",
-            &groups,
-            false
-        ));
+        draw_both!(
+            &pdir,
+            format!("visits_{s}"),
+            (1280, 560),
+            |root| draw_boxes(&root, &title, "debris visited", &groups, false)
+        );
     }
     let groups: Vec<(String, Vec<f64>)> = plan
         .iter()
@@ -243,7 +242,7 @@ pub fn write_all(dir: &Path, results: &[CaseResult]) -> Result<()> {
             )
         })
         .collect();
-    draw_both!(&pdir, "seconds_per_case", (960, 540), |root| draw_boxes(
+    draw_both!(&pdir, "seconds_per_case", (1280, 560), |root| draw_boxes(
         &root,
         "Compute time per case (all scenarios)",
         "seconds per case (log)",

@@ -342,7 +342,18 @@ fn committed_results_reproduce() {
     let d = tempfile::tempdir().unwrap();
     let o = eval_bin()
         .current_dir(root)
-        .args(["checkpoints/nominal", "checkpoints/objectwise-nominal", "--planners", "greedy-ratio", "--scenarios", "nominal,fuel", "--cases", "3", "--no-plots", "--out"])
+        .args([
+            "checkpoints/nominal",
+            "checkpoints/objectwise-nominal",
+            "--planners",
+            "greedy-ratio",
+            "--scenarios",
+            "nominal,fuel",
+            "--cases",
+            "3",
+            "--no-plots",
+            "--out",
+        ])
         .arg(d.path())
         .output()
         .unwrap();
@@ -352,8 +363,15 @@ fn committed_results_reproduce() {
     for r in &fresh {
         let c = committed
             .iter()
-            .find(|c| c.scenario == r.scenario && c.planner == r.planner && c.case_index == r.case_index)
-            .unwrap_or_else(|| panic!("no committed row for {} {} {}", r.scenario, r.planner, r.case_index));
+            .find(|c| {
+                c.scenario == r.scenario && c.planner == r.planner && c.case_index == r.case_index
+            })
+            .unwrap_or_else(|| {
+                panic!(
+                    "no committed row for {} {} {}",
+                    r.scenario, r.planner, r.case_index
+                )
+            });
         let mut a = r.clone();
         let mut b = c.clone();
         a.seconds = 0.0;
