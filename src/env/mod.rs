@@ -192,14 +192,14 @@ impl AdrEnv {
             // the reserve test needs the chosen option's Δv, and an eager env wants the table
             let tr = self.compute_transfers();
             let n = self.cfg.n_debris;
-            for b in 0..=n {
+            for (b, t) in tr.iter().enumerate() {
                 self.mask[b] = if b < n {
                     !self.visited[b]
-                        && tr[b].feasible
+                        && t.feasible
                         && (!phys.reserve_return
-                            || self.dv_rem - tr[b].dv_km_s >= tables.objects[b].lb_return)
+                            || self.dv_rem - t.dv_km_s >= tables.objects[b].lb_return)
                 } else {
-                    self.since_refuel >= 1 && tr[b].feasible
+                    self.since_refuel >= 1 && t.feasible
                 };
             }
             let _ = self.transfers.set(tr);

@@ -209,8 +209,8 @@ proptest! {
             visited_before.copy_from_slice(e.visited());
             // the early-exit mask agrees with the full transfer table
             let tr = e.transfers();
-            for k in 0..50 {
-                prop_assert_eq!(e.action_masks()[k], !e.visited()[k] && tr[k].feasible);
+            for (k, t) in tr.iter().enumerate().take(50) {
+                prop_assert_eq!(e.action_masks()[k], !e.visited()[k] && t.feasible);
             }
             prop_assert_eq!(e.action_masks()[50], e.since_refuel() >= 1 && tr[50].feasible);
             prop_assert!(e.observation().iter().all(|v| v.is_finite()));
