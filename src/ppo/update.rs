@@ -86,23 +86,31 @@ pub struct LossStats {
     pub clip_fraction: f64,
 }
 
-fn scalar(t: &Tensor<1>) -> f64 {
-    t.to_data()
-        .try_to_vec::<f32>()
-        .map(|v| v[0] as f64)
-        .unwrap_or(f64::NAN)
-}
-
 impl Loss {
-    /// Read the scalars (one sync each).
+    /// Read the scalars (one device read for all six).
     pub fn stats(&self) -> LossStats {
+        let all = Tensor::cat(
+            vec![
+                self.total.clone().detach(),
+                self.policy_gradient.clone().detach(),
+                self.value.clone().detach(),
+                self.entropy.clone().detach(),
+                self.approx_kl.clone(),
+                self.clip_fraction.clone(),
+            ],
+            0,
+        );
+        let v: Vec<f32> = all
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap_or_else(|_| vec![f32::NAN; 6]);
         LossStats {
-            loss: scalar(&self.total),
-            policy_gradient_loss: scalar(&self.policy_gradient),
-            value_loss: scalar(&self.value),
-            entropy_loss: scalar(&self.entropy),
-            approx_kl: scalar(&self.approx_kl),
-            clip_fraction: scalar(&self.clip_fraction),
+            loss: v[0] as f64,
+            policy_gradient_loss: v[1] as f64,
+            value_loss: v[2] as f64,
+            entropy_loss: v[3] as f64,
+            approx_kl: v[4] as f64,
+            clip_fraction: v[5] as f64,
         }
     }
 }
@@ -205,15 +213,8 @@ macro_rules! by_rank {
     };
 }
 
-fn sq_norm<const D: usize>(g: &GradientsParams, id: ParamId) -> f64 {
-    g.get::<D>(id).map_or(0.0, |t| {
-        t.square()
-            .sum()
-            .to_data()
-            .try_to_vec::<f32>()
-            .map(|v| v[0] as f64)
-            .unwrap_or(f64::NAN)
-    })
+fn sq_norm<const D: usize>(g: &GradientsParams, id: ParamId) -> Option<Tensor<1>> {
+    g.get::<D>(id).map(|t| t.square().sum())
 }
 
 fn scale<const D: usize>(g: &mut GradientsParams, id: ParamId, c: f32) {
@@ -233,11 +234,18 @@ pub fn clip_global_norm(
     ids: &[(ParamId, usize)],
     max_norm: f64,
 ) -> f64 {
-    let total: f64 = ids
+    let parts: Vec<Tensor<1>> = ids
         .iter()
-        .map(|&(id, r)| by_rank!(r, sq_norm(grads, id)))
-        .sum::<f64>()
-        .sqrt();
+        .filter_map(|&(id, r)| by_rank!(r, sq_norm(grads, id)))
+        .collect();
+    let total = if parts.is_empty() {
+        0.0
+    } else {
+        let sum = Tensor::cat(parts, 0).sum();
+        sum.into_data()
+            .try_to_vec::<f32>()
+            .map_or(f64::NAN, |v| (v[0] as f64).sqrt())
+    };
     let coef = max_norm / (total + 1e-6);
     if coef < 1.0 {
         for &(id, r) in ids {
