@@ -8,7 +8,7 @@ use crate::env::{AdrEnv, EnvConfig};
 use crate::error::Result;
 use crate::eval::PlannerFactory;
 use crate::planner::Planner;
-use crate::ppo::checkpoint::{self, Meta};
+use crate::ppo::checkpoint;
 use crate::ppo::dist::argmax_row;
 use crate::ppo::model::ActorCritic;
 
@@ -61,7 +61,6 @@ impl Planner for PpoPlanner {
 pub struct CheckpointFactory {
     label: String,
     model: ActorCritic,
-    meta: Meta,
     device: Device,
 }
 
@@ -79,7 +78,6 @@ impl PlannerFactory for CheckpointFactory {
                 path: self.label.clone().into(),
                 message: e.to_string(),
             })?;
-        let _ = &self.meta;
         Ok(())
     }
 }
@@ -92,7 +90,7 @@ impl PlannerFactory for CheckpointFactory {
 pub fn checkpoint_planner(path: &Path, label: Option<String>) -> Result<Box<dyn PlannerFactory>> {
     let dir = checkpoint::resolve(path)?;
     let device = crate::ppo::default_device();
-    let (model, meta) = checkpoint::load_model(&dir, &device)?;
+    let (model, _meta) = checkpoint::load_model(&dir, &device)?;
     let label = label.unwrap_or_else(|| {
         let p = if matches!(
             dir.file_name().and_then(|s| s.to_str()),
@@ -109,7 +107,6 @@ pub fn checkpoint_planner(path: &Path, label: Option<String>) -> Result<Box<dyn 
     Ok(Box::new(CheckpointFactory {
         label,
         model,
-        meta,
         device,
     }))
 }
