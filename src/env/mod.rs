@@ -369,6 +369,7 @@ impl AdrEnv {
         }
         let dv_den = self.dv_rem.max(1e-6);
         let t_den = t_rem.max(1.0);
+        let transfers = self.transfers();
         for (k, obj) in tables.objects.iter().enumerate() {
             let row = &mut out[N_GLOBAL + N_CHASER + N_PER_OBJECT * k..][..N_PER_OBJECT];
             if k < n && self.visited[k] {
@@ -376,7 +377,7 @@ impl AdrEnv {
                 row[0] = 1.0;
                 continue;
             }
-            let tr = &self.transfers()[k];
+            let tr = &transfers[k];
             let (su, cu) = (obj.orbit.u0_rad + obj.n * self.t - u_c).sin_cos();
             let vals = [
                 f(if k < n { self.visited[k] } else { refuel_ok }),

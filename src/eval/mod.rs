@@ -298,16 +298,8 @@ pub fn evaluate(
 /// Combine shard results into the order an unsharded run produces: scenarios and planners in
 /// order of first appearance, then case index. Duplicate jobs are kept once.
 pub fn merge_results(mut all: Vec<CaseResult>) -> Vec<CaseResult> {
-    let mut scen: Vec<String> = Vec::new();
-    let mut plan: Vec<String> = Vec::new();
-    for r in &all {
-        if !scen.contains(&r.scenario) {
-            scen.push(r.scenario.clone());
-        }
-        if !plan.contains(&r.planner) {
-            plan.push(r.planner.clone());
-        }
-    }
+    let scen = report::first_seen(all.iter().map(|r| r.scenario.as_str()));
+    let plan = report::first_seen(all.iter().map(|r| r.planner.as_str()));
     let key = |r: &CaseResult| {
         (
             scen.iter().position(|s| s == &r.scenario),

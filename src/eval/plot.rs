@@ -9,6 +9,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use crate::error::{Error, Result};
+use crate::eval::report::first_seen;
 use crate::eval::{CaseResult, TraceRow};
 
 static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
@@ -42,16 +43,6 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
     let pos = q * (sorted.len() - 1) as f64;
     let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
     sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
-}
-
-fn order<'a>(it: impl Iterator<Item = &'a str>) -> Vec<String> {
-    let mut v: Vec<String> = Vec::new();
-    for s in it {
-        if !v.iter().any(|x| x == s) {
-            v.push(s.to_string());
-        }
-    }
-    v
 }
 
 fn box_series<
@@ -205,8 +196,8 @@ macro_rules! draw_both {
 /// I/O or drawing errors.
 pub fn write_all(dir: &Path, results: &[CaseResult]) -> Result<()> {
     let pdir = dir.join("plots");
-    let scen = order(results.iter().map(|r| r.scenario.as_str()));
-    let plan = order(results.iter().map(|r| r.planner.as_str()));
+    let scen = first_seen(results.iter().map(|r| r.scenario.as_str()));
+    let plan = first_seen(results.iter().map(|r| r.planner.as_str()));
     for s in &scen {
         let groups: Vec<(String, Vec<f64>)> = plan
             .iter()
@@ -347,7 +338,7 @@ where
 /// I/O or drawing errors.
 pub fn write_timelines(dir: &Path, traces: &[TraceRow]) -> Result<()> {
     let pdir = dir.join("plots");
-    for s in order(traces.iter().map(|r| r.scenario.as_str())) {
+    for s in first_seen(traces.iter().map(|r| r.scenario.as_str())) {
         let Some(case) = traces
             .iter()
             .find(|r| r.scenario == s)
@@ -355,7 +346,7 @@ pub fn write_timelines(dir: &Path, traces: &[TraceRow]) -> Result<()> {
         else {
             continue;
         };
-        let plan = order(
+        let plan = first_seen(
             traces
                 .iter()
                 .filter(|r| r.scenario == s)

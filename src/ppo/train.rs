@@ -230,11 +230,12 @@ pub fn evaluate_policy(
     total / count as f64
 }
 
-fn mean<T: Copy + Into<f64>>(v: &VecDeque<T>) -> f64 {
-    if v.is_empty() {
+fn mean(v: impl ExactSizeIterator<Item = f64>) -> f64 {
+    let n = v.len();
+    if n == 0 {
         f64::NAN
     } else {
-        v.iter().map(|&x| x.into()).sum::<f64>() / v.len() as f64
+        v.sum::<f64>() / n as f64
     }
 }
 
@@ -553,9 +554,9 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
         let k = n_stats.max(1) as f64;
         last = IterationLog {
             step: state.global_step,
-            ep_rew_mean: mean(&ep_r),
-            ep_len_mean: mean(&ep_l.iter().map(|&x| x as f64).collect()),
-            visits_mean: mean(&ep_v.iter().map(|&x| x as f64).collect()),
+            ep_rew_mean: mean(ep_r.iter().copied()),
+            ep_len_mean: mean(ep_l.iter().map(|&x| x as f64)),
+            visits_mean: mean(ep_v.iter().map(|&x| x as f64)),
             eval_visits_mean: None,
             approx_kl: kls.iter().sum::<f64>() / kls.len().max(1) as f64,
             clip_fraction: stats_sum.clip_fraction / k,
