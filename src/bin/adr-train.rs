@@ -89,6 +89,27 @@ fn bench() -> Result<()> {
             );
         }
     }
+    // The shipped nominal config as it trains (its own batch, epochs and shards), no files.
+    let path = find_config(Path::new("nominal.toml"));
+    if let Ok(text) = std::fs::read_to_string(&path) {
+        let cfg = TrainConfig::from_toml(&text, &path)?;
+        let iters = 3;
+        let opts = TrainOptions {
+            max_iterations: Some(iters),
+            dry: true,
+            ..Default::default()
+        };
+        let s = train::train(&cfg, &opts)?;
+        let sps = s.global_step as f64 / s.seconds;
+        println!(
+            "{}: {sps:6.0} steps/s ({iters} iterations, batch {}, {} epochs, {} grad shards); 1 M steps ≈ {:.1} min",
+            path.display(),
+            cfg.ppo.batch_size,
+            cfg.ppo.n_epochs,
+            cfg.ppo.grad_shards,
+            1e6 / sps / 60.0
+        );
+    }
     Ok(())
 }
 

@@ -55,6 +55,11 @@ pub struct PpoConfig {
     pub target_kl: Option<f64>,
     /// Adam ε.
     pub adam_eps: f64,
+    /// Row blocks each minibatch's loss and gradient are computed in, in parallel on
+    /// separate autodiff replicas and summed (not in SB3: a speed setting). The result equals
+    /// one whole-minibatch gradient up to float summation order, and depends on this number,
+    /// never on the machine's thread count.
+    pub grad_shards: usize,
 }
 
 impl Default for PpoConfig {
@@ -76,6 +81,7 @@ impl Default for PpoConfig {
             max_grad_norm: 0.5,
             target_kl: None,
             adam_eps: 1e-5,
+            grad_shards: 2,
         }
     }
 }
@@ -254,6 +260,7 @@ impl TrainConfig {
             ("n_envs", p.n_envs),
             ("batch_size", p.batch_size),
             ("n_epochs", p.n_epochs),
+            ("grad_shards", p.grad_shards),
         ] {
             if v == 0 {
                 return Err(Error::config(format!("ppo.{name}"), "must be at least 1"));
@@ -276,6 +283,12 @@ impl TrainConfig {
             return Err(Error::config(
                 "ppo.batch_size",
                 format!("{} exceeds n_steps × n_envs = {rollout}", p.batch_size),
+            ));
+        }
+        if p.grad_shards > p.batch_size {
+            return Err(Error::config(
+                "ppo.grad_shards",
+                format!("{} exceeds batch_size = {}", p.grad_shards, p.batch_size),
             ));
         }
         if p.normalize_advantage && p.batch_size < 2 {

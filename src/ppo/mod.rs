@@ -5,6 +5,7 @@
 //! non-autodiff copy of the model, GAE, epochs over shuffled minibatches with a
 //! KL early stop, log. See [`train::train`].
 
+pub mod act;
 pub mod agent;
 pub mod checkpoint;
 pub mod config;

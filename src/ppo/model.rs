@@ -10,6 +10,8 @@
 use burn::module::{Module, Param};
 use burn::nn::Linear;
 use burn::tensor::{Device, Tensor, TensorData, activation};
+
+use crate::ppo::act;
 use nalgebra::DMatrix;
 use rand::Rng;
 
@@ -111,7 +113,7 @@ impl Mlp {
                 x = if self.relu {
                     activation::relu(x)
                 } else {
-                    activation::tanh(x)
+                    act::tanh(x)
                 };
             }
         }
@@ -179,7 +181,7 @@ impl ObjectwiseActorCritic {
         if self.relu {
             activation::relu(x)
         } else {
-            activation::tanh(x)
+            act::tanh(x)
         }
     }
 

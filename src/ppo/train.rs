@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use burn::module::{Module, ModuleVisitor, Param};
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::AdamConfig;
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -22,7 +22,9 @@ use crate::ppo::config::{EVAL_SEED_BASE, LrSchedule, TrainConfig};
 use crate::ppo::dist::{argmax_row, sample_row};
 use crate::ppo::gae::compute_gae;
 use crate::ppo::model::ActorCritic;
-use crate::ppo::update::{LossStats, Minibatch, clip_global_norm, normalize, param_ids, ppo_loss};
+use crate::ppo::update::{
+    LossStats, Minibatch, clip_global_norm, normalize, param_ids, sharded_grads,
+};
 
 /// Trainer state saved in `latest/state.json` for exact resumption.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -511,8 +513,8 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
                 if p.normalize_advantage && mb.len() > 1 {
                     normalize(&mut mb.advantages);
                 }
-                let loss = ppo_loss(&model, &mb, p, p.clip_range, &ad);
-                let st = loss.stats();
+                let (st, mut gp) =
+                    sharded_grads(&model, &mb, p.grad_shards, &ids, p, p.clip_range, &ad);
                 if !st.loss.is_finite() {
                     return Err(Error::NonFinite {
                         step: state.global_step,
@@ -525,8 +527,6 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
                 {
                     break 'epochs;
                 }
-                let grads = loss.total.backward();
-                let mut gp = GradientsParams::from_grads(grads, &model);
                 clip_global_norm(&mut gp, &ids, p.max_grad_norm);
                 model = optim.step(lr, model, gp);
                 grad_steps += 1;

@@ -213,6 +213,93 @@ macro_rules! by_rank {
     };
 }
 
+impl Minibatch {
+    /// Rows `r` as their own minibatch (advantages as they are: normalise first).
+    pub fn rows(&self, r: std::ops::Range<usize>) -> Minibatch {
+        let n = self.len();
+        let os = self.obs.len() / n;
+        let na = self.masks.len() / n;
+        Minibatch {
+            obs: self.obs[r.start * os..r.end * os].to_vec(),
+            actions: self.actions[r.clone()].to_vec(),
+            masks: self.masks[r.start * na..r.end * na].to_vec(),
+            old_log_probs: self.old_log_probs[r.clone()].to_vec(),
+            old_values: self.old_values[r.clone()].to_vec(),
+            advantages: self.advantages[r.clone()].to_vec(),
+            returns: self.returns[r].to_vec(),
+        }
+    }
+}
+
+fn add_grad<const D: usize>(into: &mut GradientsParams, from: &mut GradientsParams, id: ParamId) {
+    if let Some(b) = from.remove::<D>(id) {
+        let sum = match into.remove::<D>(id) {
+            Some(a) => a + b,
+            None => b,
+        };
+        into.register(id, sum);
+    }
+}
+
+/// Loss statistics and parameter gradients of the PPO loss on `mb`, computed over `shards`
+/// contiguous row blocks at once (rayon), each on its own autodiff replica of `model` (same
+/// parameter ids, separate graphs). Every loss term is a mean over rows, so block `k` of `n_k`
+/// rows is weighted by `n_k / n` and the summed gradients equal the whole minibatch's, up to
+/// float summation order. The split depends only on `mb.len()` and `shards`, never on the
+/// thread count, so runs stay reproducible across machines. Normalise advantages before.
+pub fn sharded_grads(
+    model: &ActorCritic,
+    mb: &Minibatch,
+    shards: usize,
+    ids: &[(ParamId, usize)],
+    cfg: &PpoConfig,
+    clip_range: f64,
+    device: &Device,
+) -> (LossStats, GradientsParams) {
+    let n = mb.len();
+    let shards = shards.clamp(1, n.max(1));
+    let one = |m: &ActorCritic, part: &Minibatch| {
+        let w = part.len() as f32 / n as f32;
+        let loss = ppo_loss(m, part, cfg, clip_range, device);
+        let st = loss.stats();
+        let grads = loss.total.mul_scalar(w).backward();
+        (st, GradientsParams::from_grads(grads, m), w as f64)
+    };
+    if shards == 1 {
+        let (st, g, _) = one(model, mb);
+        return (st, g);
+    }
+    let bounds: Vec<std::ops::Range<usize>> = (0..shards)
+        .map(|k| k * n / shards..(k + 1) * n / shards)
+        .collect();
+    let parts: Vec<Minibatch> = bounds.into_iter().map(|r| mb.rows(r)).collect();
+    let replicas: Vec<ActorCritic> = (1..shards).map(|_| model.valid().train()).collect();
+    use rayon::prelude::*;
+    let mut outs: Vec<(LossStats, GradientsParams, f64)> = parts
+        .par_iter()
+        .enumerate()
+        .map(|(k, part)| one(if k == 0 { model } else { &replicas[k - 1] }, part))
+        .collect();
+    let mut st = LossStats::default();
+    for (s, _, w) in &outs {
+        st.loss += w * s.loss;
+        st.policy_gradient_loss += w * s.policy_gradient_loss;
+        st.value_loss += w * s.value_loss;
+        st.entropy_loss += w * s.entropy_loss;
+        st.approx_kl += w * s.approx_kl;
+        st.clip_fraction += w * s.clip_fraction;
+    }
+    let (first, rest) = outs.split_at_mut(1);
+    let acc = &mut first[0].1;
+    for (_, g, _) in rest.iter_mut() {
+        for &(id, r) in ids {
+            by_rank!(r, add_grad(acc, g, id));
+        }
+    }
+    let g = std::mem::replace(acc, GradientsParams::new());
+    (st, g)
+}
+
 fn sq_norm<const D: usize>(g: &GradientsParams, id: ParamId) -> Option<Tensor<1>> {
     g.get::<D>(id).map(|t| t.square().sum())
 }
@@ -378,5 +465,63 @@ mod tests {
         let mut v = vec![1.0f32, 2.0, 3.0];
         normalize(&mut v);
         assert!((v[0] + 1.0).abs() < 1e-6 && v[1].abs() < 1e-6 && (v[2] - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn sharded_gradients_equal_the_whole_minibatch_gradient() {
+        use crate::ppo::config::PolicyConfig;
+        use rand::{Rng, SeedableRng};
+        let d = dev().autodiff();
+        let (os, na, n) = (626usize, 51usize, 37usize); // odd n: unequal blocks
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let model = ActorCritic::new(&PolicyConfig::default(), 50, &mut rng, &d).unwrap();
+        let mut mb = Minibatch {
+            obs: (0..n * os).map(|_| rng.random::<f32>()).collect(),
+            actions: (0..n).map(|i| (i % na) as i64).collect(),
+            masks: (0..n * na)
+                .map(|j| j % na == (j / na) % na || j % 3 != 0)
+                .collect(),
+            old_log_probs: (0..n).map(|_| -3.0 - rng.random::<f32>()).collect(),
+            old_values: (0..n).map(|_| rng.random::<f32>()).collect(),
+            advantages: (0..n).map(|_| rng.random::<f32>() - 0.5).collect(),
+            returns: (0..n).map(|_| rng.random::<f32>()).collect(),
+        };
+        normalize(&mut mb.advantages);
+        let cfg = PpoConfig {
+            ent_coef: 0.01,
+            ..Default::default()
+        };
+        let ids = param_ids(&model);
+        let (s1, g1) = sharded_grads(&model, &mb, 1, &ids, &cfg, 0.2, &d);
+        for shards in [2usize, 3] {
+            let (s2, g2) = sharded_grads(&model, &mb, shards, &ids, &cfg, 0.2, &d);
+            for (a, b) in [
+                (s1.loss, s2.loss),
+                (s1.policy_gradient_loss, s2.policy_gradient_loss),
+                (s1.value_loss, s2.value_loss),
+                (s1.entropy_loss, s2.entropy_loss),
+                (s1.approx_kl, s2.approx_kl),
+                (s1.clip_fraction, s2.clip_fraction),
+            ] {
+                assert!((a - b).abs() < 1e-5, "{shards} shards: {a} vs {b}");
+            }
+            let flat = |g: &GradientsParams, id: ParamId, r: usize| -> Vec<f32> {
+                fn get<const D: usize>(g: &GradientsParams, id: ParamId) -> Vec<f32> {
+                    g.get::<D>(id)
+                        .unwrap()
+                        .into_data()
+                        .try_to_vec::<f32>()
+                        .unwrap()
+                }
+                by_rank!(r, get(g, id))
+            };
+            for &(id, r) in &ids {
+                let (a, b) = (flat(&g1, id, r), flat(&g2, id, r));
+                let scale = a.iter().fold(1e-6f32, |m, x| m.max(x.abs()));
+                for (x, y) in a.iter().zip(&b) {
+                    assert!((x - y).abs() <= 1e-4 * scale, "{shards} shards: {x} vs {y}");
+                }
+            }
+        }
     }
 }
