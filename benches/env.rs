@@ -15,14 +15,12 @@ use rand::{Rng, SeedableRng};
 fn env_step(c: &mut Criterion) {
     let cfg = EnvConfig::default();
     let mut g = c.benchmark_group("env");
-    // a step from a state whose transfer row is already cached (as in search, where clones share it)
+    // the training env: every step sweeps the whole transfer table (no row cache)
     let mut base = AdrEnv::new(cfg.clone(), 1).unwrap();
     base.set_eager_transfers(true); // as the vectorized env runs it: every observation is read
     let a0 = valid_actions(base.action_masks()).next().unwrap();
-    let mut warm = base.clone();
-    warm.step(a0);
     let mut obs = vec![0f32; base.obs_size()];
-    g.bench_function("step+mask+obs (row cached)", |b| {
+    g.bench_function("step+mask+obs (training env, sweep)", |b| {
         b.iter_batched(
             || base.clone(),
             |mut e| {
@@ -33,13 +31,29 @@ fn env_step(c: &mut Criterion) {
             criterion::BatchSize::SmallInput,
         )
     });
-    // a step onto an object whose row is computed for the first time
+    // the search env (lazy) reading the whole table, its row already cached by a clone
+    let mut lazy = AdrEnv::new(cfg.clone(), 1).unwrap();
+    lazy.set_eager_transfers(false);
+    let mut warm = lazy.clone();
+    warm.step(a0);
+    let _ = warm.transfers();
+    g.bench_function("step+mask+obs (search env, row cached)", |b| {
+        b.iter_batched(
+            || lazy.clone(),
+            |mut e| {
+                let s = e.step(a0);
+                e.write_observation(&mut obs);
+                black_box((s, e.action_masks()[0]));
+            },
+            criterion::BatchSize::SmallInput,
+        )
+    });
+    // the same onto an object whose row is built first
     let field = DebrisField::from_seed(9, &cfg);
-    g.bench_function("step+mask+obs (row cold)", |b| {
+    g.bench_function("step+mask+obs (search env, row cold)", |b| {
         b.iter_batched(
             || {
                 let mut e = AdrEnv::new(cfg.clone(), 0).unwrap();
-                e.set_eager_transfers(true);
                 e.reset_with(&field, cfg.mission());
                 e
             },

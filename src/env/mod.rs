@@ -9,6 +9,7 @@
 
 pub mod config;
 pub mod field;
+pub mod sweep;
 pub mod transfer;
 pub mod vec_env;
 
@@ -190,7 +191,11 @@ impl AdrEnv {
         let phys = &tables.phys;
         if phys.reserve_return || self.eager {
             // the reserve test needs the chosen option's Δv, and an eager env wants the table
-            let tr = self.compute_transfers();
+            let tr = if self.eager {
+                self.sweep_transfers()
+            } else {
+                self.compute_transfers()
+            };
             let n = self.cfg.n_debris;
             for (b, t) in tr.iter().enumerate() {
                 self.mask[b] = if b < n {
@@ -234,6 +239,28 @@ impl AdrEnv {
             .evaluate(tables, b, self.t, self.dv_rem, self.t_rem_s(), extra)
     }
 
+    /// The same table as [`compute_transfers`](Self::compute_transfers), in one fused pass that
+    /// neither builds nor caches the row (an env on each object once per episode).
+    fn sweep_transfers(&self) -> Vec<Transfer> {
+        thread_local! {
+            static SCRATCH: std::cell::RefCell<sweep::SweepScratch> = Default::default();
+        }
+        let n = self.cfg.n_debris;
+        let mut out = Vec::with_capacity(n + 1);
+        SCRATCH.with_borrow_mut(|s| {
+            self.tables.sweep(
+                self.at,
+                self.t,
+                self.dv_rem,
+                self.t_rem_s(),
+                |b| b < n && self.visited[b],
+                s,
+                &mut out,
+            )
+        });
+        out
+    }
+
     fn compute_transfers(&self) -> Vec<Transfer> {
         (0..=self.cfg.n_debris)
             .map(|b| self.transfer_to(b))
@@ -257,10 +284,7 @@ impl AdrEnv {
             .transfers
             .get()
             .map_or_else(|| self.transfer_to(a), |t| t[a]);
-        let (r_p, mode) = self
-            .tables
-            .row(self.at)
-            .option_detail(&self.tables, a, tr.option);
+        let (r_p, mode) = self.tables.option_detail(self.at, a, tr.option);
         let phys = &self.tables.phys;
         self.dv_rem -= tr.dv_km_s;
         self.t += tr.dt_s;

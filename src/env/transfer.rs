@@ -15,7 +15,8 @@
 use std::sync::{Arc, OnceLock};
 
 use crate::env::config::Physics;
-use crate::orbit::{self, CircularOrbit, NodeGeometry, PlaneFrame, TWO_PI};
+use crate::env::sweep::OffsetSoa;
+use crate::orbit::{self, CircularOrbit, NodeAngles, NodeGeometry, PlaneFrame, TWO_PI};
 
 const PI: f64 = std::f64::consts::PI;
 const INV_TWO_PI: f64 = 1.0 / TWO_PI;
@@ -33,6 +34,9 @@ pub const LEG1_TOL_KM: f64 = 1e-6;
 /// that offset. The reference breaks these by rounding noise; spec §7.3 states that the lowest
 /// index (direct/A) wins, which this tolerance makes deterministic.
 pub const J_TIE_KM_S: f64 = 1e-12;
+/// Rounding allowance of the lower bounds of J used to skip options (their float sums are
+/// ordered differently from J's; the gap is a few ulp of a few km/s, ~1e-15).
+const LB_SLACK_KM_S: f64 = 1e-13;
 
 /// Where the plane change happens (spec §4.4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -291,15 +295,41 @@ pub struct CandStatic {
     pub dv_a: f64,
     /// Total Δv of mode B, km/s.
     pub dv_b: f64,
+    /// Lower bound of J in mode A: dv_a + κ·fixed_t (the phase wait τ is ≥ 0).
+    pub lb_a: f64,
+    /// The same in mode B before its node wait: dv_b + κ·fixed_t.
+    pub lb_b: f64,
 }
 
 /// Static data of one (chaser object, target) pair.
 #[derive(Clone, Debug)]
 pub struct PairStatic {
-    /// Node geometry from chaser object to target.
-    pub geom: NodeGeometry,
+    /// Node angles from chaser object to target.
+    pub geom: NodeAngles,
     /// n_t − n_c, rad/s.
     pub dn: f64,
+}
+
+/// Static data of one (target, phasing radius): all of a candidate that does not depend on
+/// the chaser's own orbit (for the fixed offsets, shared by every chaser).
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct OffsetStatic {
+    pub r_p: f64,
+    pub valid: bool,
+    pub below: bool,
+    /// Leg-2 Hohmann time r_p → r_t, s.
+    pub t2: f64,
+    /// Leg-2 Hohmann Δv, km/s.
+    pub dvh2: f64,
+    /// Circular speed at r_p, km/s.
+    pub v_p: f64,
+    pub inv_np: f64,
+    pub inv_rho: f64,
+    /// sqrt(2 r_p), for leg 1's Hohmann Δv.
+    pub sqrt_2rp: f64,
+    /// The part of k that depends only on the target and the radius:
+    /// stand-off/r_t − u0_t − n_t·t2 + π.
+    pub k_part: f64,
 }
 
 /// Time-dependent terms of one (chaser object, target) pair at one time.
@@ -342,6 +372,41 @@ impl Phase {
     }
 }
 
+/// The running choice of [`Row::evaluate`]: (J, Δv, Δt, option) of the best feasible option
+/// and of the best option at all.
+struct Pick {
+    best: (f64, f64, f64, u16),
+    best_any: (f64, f64, f64, u16),
+    kappa: f64,
+    dv_lim: f64,
+    t_lim: f64,
+}
+
+impl Pick {
+    #[inline]
+    fn consider(&mut self, idx: usize, dv: f64, dt: f64) {
+        let j = dv + self.kappa * dt;
+        if j < self.best_any.0 - J_TIE_KM_S {
+            self.best_any = (j, dv, dt, idx as u16);
+        }
+        if dv <= self.dv_lim && dt <= self.t_lim && j < self.best.0 - J_TIE_KM_S {
+            self.best = (j, dv, dt, idx as u16);
+        }
+    }
+
+    /// Whether an option with J ≥ `lb` (to rounding), Δv `dv` and Δt ≥ `min_t` can replace
+    /// neither best.
+    #[inline]
+    fn beaten(&self, lb: f64, dv: f64, min_t: f64) -> bool {
+        let bar = if dv <= self.dv_lim && min_t <= self.t_lim {
+            self.best_any.0.max(self.best.0)
+        } else {
+            self.best_any.0
+        };
+        lb >= bar - J_TIE_KM_S + LB_SLACK_KM_S
+    }
+}
+
 /// All pairs from one chaser object, computed when the chaser first sits on that object.
 #[derive(Clone, Debug)]
 pub struct Row {
@@ -376,6 +441,26 @@ impl Transfer {
     };
 }
 
+/// The target-side statics of phasing radius `rp` to target `t`.
+fn radius_static(p: &Physics, t: &ObjectStatic, rp: f64, valid: bool) -> OffsetStatic {
+    let rt = t.orbit.r_km;
+    let vp = orbit::v_circ(p.mu, rp);
+    let np = vp / rp;
+    let t2 = orbit::hohmann_tof(p.mu, rp, rt);
+    OffsetStatic {
+        r_p: rp,
+        valid,
+        below: rp < rt,
+        t2,
+        dvh2: orbit::hohmann_dv_with_speeds(vp, t.v, rp, rt),
+        v_p: vp,
+        inv_np: 1.0 / np,
+        inv_rho: 1.0 / (np - t.n).abs(),
+        sqrt_2rp: (2.0 * rp).sqrt(),
+        k_part: p.stand_off_km / rt - t.orbit.u0_rad - t.n * t2 + PI,
+    }
+}
+
 /// Per-field tables shared by an environment and all its clones.
 #[derive(Debug)]
 pub struct FieldTables {
@@ -383,8 +468,8 @@ pub struct FieldTables {
     pub phys: Arc<Physics>,
     /// N debris then the station.
     pub objects: Vec<ObjectStatic>,
-    /// Per target and fixed offset: (r_p, valid, t2, dvH(r_p → r_t), n_p, v_p).
-    offset_static: Vec<[f64; 6]>,
+    /// Per target and fixed offset, as structure of arrays (target-major).
+    pub(crate) soa: OffsetSoa,
     rows: Vec<OnceLock<Row>>,
 }
 
@@ -408,7 +493,7 @@ impl FieldTables {
                 }
             })
             .collect();
-        let mut offset_static = Vec::with_capacity(objects.len() * phys.offsets_km.len());
+        let mut soa = OffsetSoa::with_capacity(objects.len() * phys.offsets_km.len());
         for t in &objects {
             let rt = t.orbit.r_km;
             for &o in &phys.offsets_km {
@@ -416,24 +501,40 @@ impl FieldTables {
                 let valid = (rp - rt).abs() >= phys.min_drift_offset_km
                     && rp >= phys.band_lo_km - 1e-9
                     && rp <= phys.band_hi_km + 1e-9;
-                let vp = orbit::v_circ(mu, rp);
-                offset_static.push([
-                    rp,
-                    if valid { 1.0 } else { 0.0 },
-                    orbit::hohmann_tof(mu, rp, rt),
-                    orbit::hohmann_dv_with_speeds(vp, t.v, rp, rt),
-                    vp / rp,
-                    vp,
-                ]);
+                soa.push(&radius_static(&phys, t, rp, valid));
             }
         }
         let rows = (0..objects.len()).map(|_| OnceLock::new()).collect();
         FieldTables {
             phys,
             objects,
-            offset_static,
+            soa,
             rows,
         }
+    }
+
+    /// The statics of a chaser-dependent phasing radius `rp` (co-elliptic or direct) to target `b`.
+    pub(crate) fn chaser_radius_static(&self, rp: f64, b: usize) -> OffsetStatic {
+        let tb = &self.objects[b];
+        let valid = (rp - tb.orbit.r_km).abs() >= self.phys.min_drift_offset_km;
+        radius_static(&self.phys, tb, rp, valid)
+    }
+
+    /// Phasing radius (km) and mode of option `option` from object `a` to target `b`, without
+    /// the row (the same value as [`Row::option_detail`]).
+    pub fn option_detail(&self, a: usize, b: usize, option: u16) -> (f64, PlaneMode) {
+        let p = &*self.phys;
+        let c_n = p.n_candidates();
+        let o = option as usize;
+        let mode = if o >= c_n { PlaneMode::B } else { PlaneMode::A };
+        let ra = self.objects[a].orbit.r_km;
+        let rt = self.objects[b].orbit.r_km;
+        let r_p = match o % c_n {
+            0 => ra + p.coe_fraction * (rt - ra),
+            1 => ra,
+            c => self.soa.r_p[b * p.offsets_km.len() + c - 2],
+        };
+        (r_p, mode)
     }
 
     /// Number of objects (N debris + the station).
@@ -454,66 +555,69 @@ impl FieldTables {
     fn build_row(&self, a: usize) -> Row {
         let p = &*self.phys;
         let mu = p.mu;
+        let kappa = p.kappa;
         let ca = &self.objects[a];
         let ra = ca.orbit.r_km;
+        let va = ca.v;
+        let sqrt_2ra = (2.0 * ra).sqrt();
+        // leg-1 Hohmann time π·sqrt(((ra + rp)/2)³/μ) = tof_coef · s·sqrt(s) with s = ra + rp
+        let tof_coef = PI / (8.0 * mu).sqrt();
         let c_n = p.n_candidates();
         let n_off = p.offsets_km.len();
         let mut pairs = Vec::with_capacity(self.objects.len());
         let mut cands = Vec::with_capacity(self.objects.len() * c_n);
         for (b, tb) in self.objects.iter().enumerate() {
-            let geom = NodeGeometry::between(&ca.frame, &tb.frame);
+            let geom = NodeAngles::between(&ca.frame, &tb.frame);
             let rt = tb.orbit.r_km;
             let nt = tb.n;
-            // constant part of the lead: target phase at t = 0 minus chaser phase at t = 0, minus σ
-            let lead0 = tb.orbit.u0_rad - ca.orbit.u0_rad - geom.sigma_rad;
-            for c in 0..c_n {
-                let (rp, valid, t2, dvh2, np, vp) = if c >= 2 {
-                    let s = &self.offset_static[b * n_off + (c - 2)];
-                    (s[0], s[1] > 0.5, s[2], s[3], s[4], s[5])
-                } else {
-                    let rp = if c == 0 {
-                        ra + p.coe_fraction * (rt - ra)
-                    } else {
-                        ra
-                    };
-                    let valid = (rp - rt).abs() >= p.min_drift_offset_km;
-                    let vp = orbit::v_circ(mu, rp);
-                    (
-                        rp,
-                        valid,
-                        orbit::hohmann_tof(mu, rp, rt),
-                        orbit::hohmann_dv_with_speeds(vp, tb.v, rp, rt),
-                        vp / rp,
-                        vp,
-                    )
-                };
-                if !valid {
+            // the chaser's part of k: its phase at t = 0 plus σ
+            let k_chaser = ca.orbit.u0_rad + geom.sigma_rad;
+            let plane_a = 2.0 * geom.sin_half;
+            let mut push = |o: &OffsetStatic| {
+                if !o.valid {
                     cands.push(CandStatic::default());
-                    continue;
+                    return;
                 }
+                let rp = o.r_p;
                 let leg1 = (rp - ra).abs() > LEG1_TOL_KM;
-                let (t1, dvh1) = if leg1 {
+                let (t1, dvh1, a1) = if leg1 {
+                    let sum = ra + rp;
+                    let q = sum.sqrt();
+                    let iq = 1.0 / q;
                     (
-                        orbit::hohmann_tof(mu, ra, rp),
-                        orbit::hohmann_dv_with_speeds(ca.v, vp, ra, rp),
+                        tof_coef * sum * q,
+                        (va * (o.sqrt_2rp * iq - 1.0)).abs()
+                            + (o.v_p * (1.0 - sqrt_2ra * iq)).abs(),
+                        PI,
                     )
                 } else {
-                    (0.0, 0.0)
+                    (0.0, 0.0, 0.0)
                 };
-                let a1 = if leg1 { PI } else { 0.0 };
-                let dvh = dvh1 + dvh2;
+                let dvh = dvh1 + o.dvh2 + tb.dv_term;
+                let fixed_t = t1 + o.t2 + tb.t_term;
+                let dv_a = plane_a * o.v_p + dvh;
+                let dv_b = plane_a * va + dvh;
                 cands.push(CandStatic {
                     r_p: rp,
                     valid: true,
                     leg1,
-                    below: rp < rt,
-                    k: p.stand_off_km / rt - lead0 - nt * t1 + a1 - nt * t2 + PI,
-                    inv_rho: 1.0 / (np - nt).abs(),
-                    inv_np: 1.0 / np,
-                    fixed_t: t1 + t2 + tb.t_term,
-                    dv_a: 2.0 * vp * geom.sin_half + dvh + tb.dv_term,
-                    dv_b: 2.0 * ca.v * geom.sin_half + dvh + tb.dv_term,
+                    below: o.below,
+                    k: o.k_part + k_chaser - nt * t1 + a1,
+                    inv_rho: o.inv_rho,
+                    inv_np: o.inv_np,
+                    fixed_t,
+                    dv_a,
+                    dv_b,
+                    lb_a: dv_a + kappa * fixed_t,
+                    lb_b: dv_b + kappa * fixed_t,
                 });
+            };
+            // the two chaser-dependent radii: co-elliptic fraction of the gap, and direct
+            for rp in [ra + p.coe_fraction * (rt - ra), ra] {
+                push(&self.chaser_radius_static(rp, b));
+            }
+            for i in b * n_off..(b + 1) * n_off {
+                push(&self.soa.get(i));
             }
             pairs.push(PairStatic {
                 geom,
@@ -546,28 +650,33 @@ impl Row {
         let kappa = tables.phys.kappa;
         let dv_lim = dv_rem + DV_TOL;
         let t_lim = t_rem + T_TOL - extra_s;
-        let mut best = (f64::INFINITY, 0.0, 0.0, u16::MAX); // J, dv, dt, option
-        let mut best_any = best;
         let cands = &self.cands[b * c_n..(b + 1) * c_n];
-        let mut consider = |idx: usize, dv: f64, dt: f64| {
-            let j = dv + kappa * dt;
-            if j < best_any.0 - J_TIE_KM_S {
-                best_any = (j, dv, dt, idx as u16);
-            }
-            if dv <= dv_lim && dt <= t_lim && j < best.0 - J_TIE_KM_S {
-                best = (j, dv, dt, idx as u16);
-            }
+        let mut pk = Pick {
+            best: (f64::INFINITY, 0.0, 0.0, u16::MAX),
+            best_any: (f64::INFINITY, 0.0, 0.0, u16::MAX),
+            kappa,
+            dv_lim,
+            t_lim,
         };
+        // Options in index order, each replacing the best when its J is lower by more than the
+        // tie tolerance. An option whose lower bound of J could replace neither best is skipped
+        // before its phase wait is computed: exactly the options that cannot change the result.
         for (c, s) in cands.iter().enumerate() {
+            if !s.valid || pk.beaten(s.lb_a, s.dv_a, s.fixed_t) {
+                continue;
+            }
             if let Some(dt) = ph.dt_a(s) {
-                consider(c, s.dv_a, dt);
+                pk.consider(c, s.dv_a, dt);
             }
         }
+        let wait_j = kappa * ph.w;
         for (c, s) in cands.iter().enumerate() {
-            if s.valid {
-                consider(c_n + c, s.dv_b, ph.dt_b(s));
+            if !s.valid || pk.beaten(s.lb_b + wait_j, s.dv_b, s.fixed_t + ph.w) {
+                continue;
             }
+            pk.consider(c_n + c, s.dv_b, ph.dt_b(s));
         }
+        let (best, best_any) = (pk.best, pk.best_any);
         let (feasible, pick) = if best.3 != u16::MAX {
             (true, best)
         } else {

@@ -7,8 +7,6 @@
 //! Environment i's RNG is seeded with [`env_seed`]`(seed, i)`, so the trajectories
 //! depend on the seed only, never on the thread count.
 
-use rayon::prelude::*;
-
 use crate::env::{AdrEnv, EnvConfig, obs_size};
 use crate::error::Result;
 
@@ -47,6 +45,49 @@ pub struct VecEnvSnapshot {
     pub ep_reward: Vec<f64>,
     /// Running episode lengths.
     pub ep_len: Vec<usize>,
+}
+
+/// One environment's part of a [`VecEnv::step`]: the env and its buffer slices.
+struct Job<'a> {
+    index: usize,
+    env: &'a mut AdrEnv,
+    obs: &'a mut [f32],
+    fin: &'a mut [f32],
+    masks: &'a mut [bool],
+    rew: &'a mut f32,
+    term: &'a mut bool,
+    trunc: &'a mut bool,
+    epr: &'a mut f64,
+    epl: &'a mut usize,
+    act: usize,
+    done: Option<EpisodeStats>,
+}
+
+impl Job<'_> {
+    fn run(&mut self) {
+        let env = &mut *self.env;
+        let s = env.step(self.act);
+        *self.rew = s.reward as f32;
+        *self.term = s.terminated;
+        *self.trunc = s.truncated;
+        *self.epr += s.reward;
+        *self.epl += 1;
+        if s.terminated || s.truncated {
+            env.write_observation(self.fin);
+            self.done = Some(EpisodeStats {
+                env: self.index,
+                reward: *self.epr,
+                length: *self.epl,
+                visits: env.visited_count(),
+                refuels: env.n_refuel(),
+            });
+            *self.epr = 0.0;
+            *self.epl = 0;
+            env.reset();
+        }
+        env.write_observation(self.obs);
+        self.masks.copy_from_slice(env.action_masks());
+    }
 }
 
 /// A batch of [`AdrEnv`]s with flat buffers.
@@ -133,59 +174,72 @@ impl VecEnv {
 
     /// Step every environment with its action, in parallel; finished episodes auto-reset.
     ///
+    /// The calling thread and `threads − 1` pool threads take environments one at a time from
+    /// a shared counter until none is left, so that the load balances and, on a 2-core
+    /// machine, one worker rather than two wakes up per step. Each environment is stepped by
+    /// exactly one thread, so results do not depend on the thread count.
+    ///
     /// # Panics
     /// If `actions.len() != n_envs`.
     pub fn step(&mut self, actions: &[usize]) {
         assert_eq!(actions.len(), self.envs.len(), "one action per environment");
         let (os, na) = (self.obs_size, self.n_actions);
-        let results: Vec<Option<EpisodeStats>> = self
+        let n = self.envs.len();
+        let jobs: Vec<std::sync::Mutex<Job>> = self
             .envs
-            .par_iter_mut()
-            .zip(self.obs.par_chunks_mut(os))
-            .zip(self.final_obs.par_chunks_mut(os))
-            .zip(self.masks.par_chunks_mut(na))
-            .zip(self.rewards.par_iter_mut())
-            .zip(
-                self.terminated
-                    .par_iter_mut()
-                    .zip(self.truncated.par_iter_mut()),
-            )
-            .zip(
-                self.ep_reward
-                    .par_iter_mut()
-                    .zip(self.ep_len.par_iter_mut()),
-            )
-            .zip(actions.par_iter())
+            .iter_mut()
+            .zip(self.obs.chunks_mut(os))
+            .zip(self.final_obs.chunks_mut(os))
+            .zip(self.masks.chunks_mut(na))
+            .zip(self.rewards.iter_mut())
+            .zip(self.terminated.iter_mut())
+            .zip(self.truncated.iter_mut())
+            .zip(self.ep_reward.iter_mut())
+            .zip(self.ep_len.iter_mut())
+            .zip(actions)
             .enumerate()
             .map(
-                |(i, (((((((env, obs), fin), mask), rew), (term, trunc)), (epr, epl)), &a))| {
-                    let s = env.step(a);
-                    *rew = s.reward as f32;
-                    *term = s.terminated;
-                    *trunc = s.truncated;
-                    *epr += s.reward;
-                    *epl += 1;
-                    let mut done_stats = None;
-                    if s.terminated || s.truncated {
-                        env.write_observation(fin);
-                        done_stats = Some(EpisodeStats {
-                            env: i,
-                            reward: *epr,
-                            length: *epl,
-                            visits: env.visited_count(),
-                            refuels: env.n_refuel(),
-                        });
-                        *epr = 0.0;
-                        *epl = 0;
-                        env.reset();
-                    }
-                    env.write_observation(obs);
-                    mask.copy_from_slice(env.action_masks());
-                    done_stats
+                |(i, (((((((((env, obs), fin), masks), rew), term), trunc), epr), epl), &act))| {
+                    std::sync::Mutex::new(Job {
+                        index: i,
+                        env,
+                        obs,
+                        fin,
+                        masks,
+                        rew,
+                        term,
+                        trunc,
+                        epr,
+                        epl,
+                        act,
+                        done: None,
+                    })
                 },
             )
             .collect();
-        self.finished.extend(results.into_iter().flatten());
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        let drain = || {
+            loop {
+                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                if i >= n {
+                    break;
+                }
+                // each index is taken once, so the lock is never contended
+                jobs[i].lock().expect("vec env job").run();
+            }
+        };
+        let helpers = rayon::current_num_threads().clamp(1, n) - 1;
+        rayon::in_place_scope(|s| {
+            for _ in 0..helpers {
+                s.spawn(|_| drain());
+            }
+            drain();
+        });
+        let done: Vec<EpisodeStats> = jobs
+            .into_iter()
+            .filter_map(|j| j.into_inner().expect("vec env job").done)
+            .collect();
+        self.finished.extend(done);
     }
 
     /// Capture every environment's state and the running episode sums.

@@ -185,6 +185,56 @@ impl NodeGeometry {
     }
 }
 
+/// The part of [`NodeGeometry`] the fast transfer tables need, without θ itself: one `atan2`
+/// fewer and no sine. sin(θ/2) comes from sin θ = |h_c × h_t| and cos θ = h_c · h_t as
+/// sin θ / (2 cos(θ/2)) = |N| / sqrt(2 (1 + cos θ)) (no cancellation below 90°; above,
+/// sqrt((1 − cos θ)/2)); θ < [`COPLANAR_RAD`] becomes |N| < tan(COPLANAR_RAD)·cos θ.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NodeAngles {
+    /// No relative node: σ = 0, no wait.
+    pub coplanar: bool,
+    /// Argument of latitude of the relative node in the chaser plane, rad (0 if coplanar).
+    pub u_node_chaser_rad: f64,
+    /// σ = uN_t − uN_c, rad (0 if coplanar).
+    pub sigma_rad: f64,
+    /// sin(θ/2).
+    pub sin_half: f64,
+}
+
+impl NodeAngles {
+    /// Angles from the chaser frame `c` to the target frame `t`.
+    #[inline]
+    pub fn between(c: &PlaneFrame, t: &PlaneFrame) -> Self {
+        let n = c.h.cross(&t.h);
+        let nn = n.norm();
+        let cos = c.h.dot(&t.h);
+        // tan(1e-9) = 1e-9 to 27 digits
+        let coplanar = cos > 0.0 && nn < COPLANAR_RAD.tan() * cos;
+        let sin_half = if cos >= 0.0 {
+            nn / (2.0 * (1.0 + cos)).sqrt()
+        } else {
+            (0.5 * (1.0 - cos)).sqrt()
+        };
+        if coplanar {
+            return NodeAngles {
+                coplanar,
+                u_node_chaser_rad: 0.0,
+                sigma_rad: 0.0,
+                sin_half,
+            };
+        }
+        let n = n / nn;
+        let unc = n.dot(&c.e2).atan2(n.dot(&c.e1));
+        let unt = n.dot(&t.e2).atan2(n.dot(&t.e1));
+        NodeAngles {
+            coplanar,
+            u_node_chaser_rad: unc,
+            sigma_rad: unt - unc,
+            sin_half,
+        }
+    }
+}
+
 /// A circular orbit (r, i, Ω, u₀) with u(t) = u₀ + n t (spec §2).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CircularOrbit {
@@ -363,5 +413,39 @@ mod tests {
         assert!((pc2 - pt2).norm() < 1e-12);
         let g0 = NodeGeometry::between(&c, &c);
         assert!(g0.coplanar && g0.sigma_rad == 0.0 && g0.sin_half == 0.0);
+    }
+
+    #[test]
+    fn node_angles_agree_with_node_geometry() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+        let mut worst = 0.0f64;
+        for k in 0..20_000 {
+            use std::f64::consts::PI;
+            let (i1, o1) = (rng.random_range(0.0..PI), rng.random_range(0.0..TWO_PI));
+            // near-coplanar, moderately tilted and beyond 90°
+            let (i2, o2) = match k % 3 {
+                0 => (
+                    i1 + rng.random_range(-1e-6..1e-6),
+                    o1 + rng.random_range(-1e-6..1e-6),
+                ),
+                1 => (
+                    i1 + rng.random_range(-0.1..0.1),
+                    o1 + rng.random_range(-0.1..0.1),
+                ),
+                _ => (rng.random_range(0.0..PI), rng.random_range(0.0..TWO_PI)),
+            };
+            let (c, t) = (PlaneFrame::new(i1, o1), PlaneFrame::new(i2, o2));
+            let g = NodeGeometry::between(&c, &t);
+            let a = NodeAngles::between(&c, &t);
+            assert_eq!(a.coplanar, g.coplanar);
+            assert_eq!(a.u_node_chaser_rad, g.u_node_chaser_rad);
+            assert_eq!(a.sigma_rad, g.sigma_rad);
+            worst = worst.max((a.sin_half - g.sin_half).abs());
+        }
+        assert!(worst < 1e-15, "sin(θ/2) differs by {worst:e}");
+        let f = PlaneFrame::new(1.7, 0.3);
+        let a = NodeAngles::between(&f, &f);
+        assert!(a.coplanar && a.sin_half == 0.0 && a.sigma_rad == 0.0);
     }
 }

@@ -372,10 +372,26 @@ fn committed_results_reproduce() {
                     r.scenario, r.planner, r.case_index
                 )
             });
+        // decisions exactly; sums of Δv and time to rounding (libm and summation order)
         let mut a = r.clone();
         let mut b = c.clone();
-        a.seconds = 0.0;
-        b.seconds = 0.0;
+        let close = |x: f64, y: f64| (x - y).abs() <= 1e-9 * y.abs().max(1.0);
+        assert!(
+            close(a.dv_used_m_s, b.dv_used_m_s) && close(a.time_used_h, b.time_used_h),
+            "{} {} {}: Δv {} vs {}, time {} vs {}",
+            r.scenario,
+            r.planner,
+            r.case_index,
+            a.dv_used_m_s,
+            b.dv_used_m_s,
+            a.time_used_h,
+            b.time_used_h
+        );
+        for x in [&mut a, &mut b] {
+            x.seconds = 0.0;
+            x.dv_used_m_s = 0.0;
+            x.time_used_h = 0.0;
+        }
         assert_eq!(a, b);
     }
 }

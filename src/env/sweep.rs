@@ -1,0 +1,535 @@
+//! The whole transfer table from one object in one pass, for environments that read every
+//! observation (training).
+//!
+//! [`Row::evaluate`](super::transfer::Row::evaluate) works from a cached row of per-candidate
+//! statics: right for search, where thousands of clones share a row. A training environment
+//! sits on each object once per episode, so caching buys nothing there and building the row
+//! (816 candidates) cost as much as evaluating it. [`FieldTables::sweep`] fuses the two: per
+//! target it computes the fixed-offset candidates in one branch-free loop over
+//! structure-of-arrays tables (vectorised, with AVX2 where the CPU has it), then makes the
+//! same index-ordered choice. It performs the same floating-point operations in the same order
+//! as row build + evaluate, so the two give bit-identical tables (tested).
+
+use super::transfer::{
+    DV_TOL, FieldTables, J_TIE_KM_S, LEG1_TOL_KM, OffsetStatic, T_TOL, Transfer,
+};
+use crate::orbit::{self, NodeAngles, TWO_PI};
+
+const PI: f64 = std::f64::consts::PI;
+const INV_TWO_PI: f64 = 1.0 / TWO_PI;
+
+/// Structure-of-arrays copy of the per-(target, fixed offset) statics, target-major.
+/// Flags are 0.0 / 1.0 so that the candidate loop stays branch-free.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct OffsetSoa {
+    pub r_p: Vec<f64>,
+    pub valid: Vec<f64>,
+    pub below: Vec<f64>,
+    pub t2: Vec<f64>,
+    pub dvh2: Vec<f64>,
+    pub v_p: Vec<f64>,
+    pub inv_np: Vec<f64>,
+    pub inv_rho: Vec<f64>,
+    pub sqrt_2rp: Vec<f64>,
+    pub k_part: Vec<f64>,
+}
+
+impl OffsetSoa {
+    pub(crate) fn with_capacity(n: usize) -> Self {
+        let v = || Vec::with_capacity(n);
+        OffsetSoa {
+            r_p: v(),
+            valid: v(),
+            below: v(),
+            t2: v(),
+            dvh2: v(),
+            v_p: v(),
+            inv_np: v(),
+            inv_rho: v(),
+            sqrt_2rp: v(),
+            k_part: v(),
+        }
+    }
+
+    /// Entry `i` back as a struct.
+    pub(crate) fn get(&self, i: usize) -> OffsetStatic {
+        OffsetStatic {
+            r_p: self.r_p[i],
+            valid: self.valid[i] > 0.5,
+            below: self.below[i] > 0.5,
+            t2: self.t2[i],
+            dvh2: self.dvh2[i],
+            v_p: self.v_p[i],
+            inv_np: self.inv_np[i],
+            inv_rho: self.inv_rho[i],
+            sqrt_2rp: self.sqrt_2rp[i],
+            k_part: self.k_part[i],
+        }
+    }
+
+    fn clear(&mut self) {
+        for v in [
+            &mut self.r_p,
+            &mut self.valid,
+            &mut self.below,
+            &mut self.t2,
+            &mut self.dvh2,
+            &mut self.v_p,
+            &mut self.inv_np,
+            &mut self.inv_rho,
+            &mut self.sqrt_2rp,
+            &mut self.k_part,
+        ] {
+            v.clear();
+        }
+    }
+
+    #[inline]
+    pub(crate) fn push(&mut self, o: &OffsetStatic) {
+        let f = |b: bool| if b { 1.0 } else { 0.0 };
+        self.r_p.push(o.r_p);
+        self.valid.push(f(o.valid));
+        self.below.push(f(o.below));
+        self.t2.push(o.t2);
+        self.dvh2.push(o.dvh2);
+        self.v_p.push(o.v_p);
+        self.inv_np.push(o.inv_np);
+        self.inv_rho.push(o.inv_rho);
+        self.sqrt_2rp.push(o.sqrt_2rp);
+        self.k_part.push(o.k_part);
+    }
+}
+
+/// What every candidate of one (chaser, target) pair shares at one time.
+#[derive(Clone, Copy)]
+struct PairTerms {
+    ra: f64,
+    va: f64,
+    sqrt_2ra: f64,
+    tof_coef: f64,
+    /// 2 sin(θ/2).
+    plane: f64,
+    /// u0_c + σ.
+    k_chaser: f64,
+    nt: f64,
+    dv_term: f64,
+    t_term: f64,
+    kappa: f64,
+    coplanar: bool,
+    m0: f64,
+    m1: f64,
+    w: f64,
+    phi_a: f64,
+    phi_b: f64,
+}
+
+/// Per-candidate results: J, Δv, Δt and validity in both modes.
+#[derive(Default)]
+struct Lanes {
+    ja: Vec<f64>,
+    dva: Vec<f64>,
+    dta: Vec<f64>,
+    oka: Vec<bool>,
+    jb: Vec<f64>,
+    dvb: Vec<f64>,
+    dtb: Vec<f64>,
+    okb: Vec<bool>,
+}
+
+impl Lanes {
+    fn resize(&mut self, n: usize) {
+        for v in [
+            &mut self.ja,
+            &mut self.dva,
+            &mut self.dta,
+            &mut self.jb,
+            &mut self.dvb,
+            &mut self.dtb,
+        ] {
+            v.resize(n, 0.0);
+        }
+        self.oka.resize(n, false);
+        self.okb.resize(n, false);
+    }
+}
+
+#[inline(always)]
+fn wrap(x: f64) -> f64 {
+    // = orbit::wrap_fast(x, 2π, 1/2π): its truncate-and-correct is floor
+    let q = (x * INV_TWO_PI).floor();
+    let r = x - TWO_PI * q;
+    if r < 0.0 {
+        r + TWO_PI
+    } else if r >= TWO_PI {
+        r - TWO_PI
+    } else {
+        r
+    }
+}
+
+/// The candidates' J, Δv, Δt and validity, written to `out[base..]`; the formulas and their
+/// order are those of `build_row` and `Phase`.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn lanes_body(
+    p: &PairTerms,
+    r_p: &[f64],
+    valid: &[f64],
+    below: &[f64],
+    t2: &[f64],
+    dvh2: &[f64],
+    v_p: &[f64],
+    inv_np: &[f64],
+    inv_rho: &[f64],
+    sqrt_2rp: &[f64],
+    k_part: &[f64],
+    out: &mut Lanes,
+    base: usize,
+) {
+    let n = r_p.len();
+    let (valid, below, t2, dvh2) = (&valid[..n], &below[..n], &t2[..n], &dvh2[..n]);
+    let (v_p, inv_np, inv_rho) = (&v_p[..n], &inv_np[..n], &inv_rho[..n]);
+    let (sqrt_2rp, k_part) = (&sqrt_2rp[..n], &k_part[..n]);
+    let ja = &mut out.ja[base..base + n];
+    let dva = &mut out.dva[base..base + n];
+    let dta = &mut out.dta[base..base + n];
+    let oka = &mut out.oka[base..base + n];
+    let jb = &mut out.jb[base..base + n];
+    let dvb = &mut out.dvb[base..base + n];
+    let dtb = &mut out.dtb[base..base + n];
+    let okb = &mut out.okb[base..base + n];
+    for i in 0..n {
+        let rp = r_p[i];
+        let leg1 = (rp - p.ra).abs() > LEG1_TOL_KM;
+        let sum = p.ra + rp;
+        let q = sum.sqrt();
+        let iq = 1.0 / q;
+        let t1 = if leg1 { p.tof_coef * sum * q } else { 0.0 };
+        let dvh1 = if leg1 {
+            (p.va * (sqrt_2rp[i] * iq - 1.0)).abs() + (v_p[i] * (1.0 - p.sqrt_2ra * iq)).abs()
+        } else {
+            0.0
+        };
+        let a1 = if leg1 { PI } else { 0.0 };
+        let dvh = dvh1 + dvh2[i] + p.dv_term;
+        let fixed_t = t1 + t2[i] + p.t_term;
+        let dv_a = p.plane * v_p[i] + dvh;
+        let dv_b = p.plane * p.va + dvh;
+        let k = k_part[i] + p.k_chaser - p.nt * t1 + a1;
+        let bl = below[i] > 0.5;
+        let xa = k - p.phi_a;
+        let tau_a = wrap(if bl { -xa } else { xa }) * inv_rho[i];
+        let xb = k - p.phi_b;
+        let tau_b = wrap(if bl { -xb } else { xb }) * inv_rho[i];
+        let m = if leg1 { p.m1 } else { p.m0 };
+        let ok = valid[i] > 0.5;
+        let d_a = tau_a + fixed_t;
+        let d_b = p.w + tau_b + fixed_t;
+        ja[i] = dv_a + p.kappa * d_a;
+        dva[i] = dv_a;
+        dta[i] = d_a;
+        oka[i] = ok & (p.coplanar | (m * inv_np[i] <= tau_a));
+        jb[i] = dv_b + p.kappa * d_b;
+        dvb[i] = dv_b;
+        dtb[i] = d_b;
+        okb[i] = ok;
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn lanes_avx2(
+    p: &PairTerms,
+    r_p: &[f64],
+    valid: &[f64],
+    below: &[f64],
+    t2: &[f64],
+    dvh2: &[f64],
+    v_p: &[f64],
+    inv_np: &[f64],
+    inv_rho: &[f64],
+    sqrt_2rp: &[f64],
+    k_part: &[f64],
+    out: &mut Lanes,
+    base: usize,
+) {
+    lanes_body(
+        p, r_p, valid, below, t2, dvh2, v_p, inv_np, inv_rho, sqrt_2rp, k_part, out, base,
+    )
+}
+
+#[allow(clippy::too_many_arguments)]
+fn fill_lanes(
+    p: &PairTerms,
+    r_p: &[f64],
+    valid: &[f64],
+    below: &[f64],
+    t2: &[f64],
+    dvh2: &[f64],
+    v_p: &[f64],
+    inv_np: &[f64],
+    inv_rho: &[f64],
+    sqrt_2rp: &[f64],
+    k_part: &[f64],
+    out: &mut Lanes,
+    base: usize,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        unsafe {
+            lanes_avx2(
+                p, r_p, valid, below, t2, dvh2, v_p, inv_np, inv_rho, sqrt_2rp, k_part, out, base,
+            )
+        };
+        return;
+    }
+    lanes_body(
+        p, r_p, valid, below, t2, dvh2, v_p, inv_np, inv_rho, sqrt_2rp, k_part, out, base,
+    )
+}
+
+/// Scratch buffers of [`FieldTables::sweep`], reusable across calls.
+#[derive(Default)]
+pub struct SweepScratch {
+    lanes: Lanes,
+    near: OffsetSoa,
+}
+
+impl FieldTables {
+    /// The transfer to every target from object `a` at time `t_s` with `dv_rem` km/s and
+    /// `t_rem` s left, written to `out` (cleared first): for each target `b`, `Transfer::SKIPPED`
+    /// when `skip(b)`, else exactly `self.row(a).evaluate(self, b, t_s, dv_rem, t_rem, extra)`
+    /// with the refuel dwell as `extra` for the station — without building or caching the row.
+    #[allow(clippy::too_many_arguments)] // the state, as Row::evaluate takes it, plus buffers
+    pub fn sweep(
+        &self,
+        a: usize,
+        t_s: f64,
+        dv_rem: f64,
+        t_rem: f64,
+        skip: impl Fn(usize) -> bool,
+        scratch: &mut SweepScratch,
+        out: &mut Vec<Transfer>,
+    ) {
+        let p = &*self.phys;
+        let mu = p.mu;
+        let ca = &self.objects[a];
+        let ra = ca.orbit.r_km;
+        let c_n = p.n_candidates();
+        let n_off = p.offsets_km.len();
+        let n_obj = self.objects.len();
+        let u_a = ca.orbit.u0_rad + ca.n * t_s;
+        let dv_lim = dv_rem + DV_TOL;
+        let lanes = &mut scratch.lanes;
+        lanes.resize(c_n);
+        let near = &mut scratch.near;
+        out.clear();
+        for (b, tb) in self.objects.iter().enumerate() {
+            if skip(b) {
+                out.push(Transfer::SKIPPED);
+                continue;
+            }
+            let extra = if b + 1 == n_obj {
+                p.refuel_dwell_s
+            } else {
+                0.0
+            };
+            let t_lim = t_rem + T_TOL - extra;
+            let geom = NodeAngles::between(&ca.frame, &tb.frame);
+            let rt = tb.orbit.r_km;
+            let nt = tb.n;
+            let dn = nt - ca.n;
+            let (m0, m1, w) = if geom.coplanar {
+                (0.0, 0.0, 0.0)
+            } else {
+                let m0 = orbit::wrap_fast(geom.u_node_chaser_rad - u_a, PI, 1.0 / PI);
+                (
+                    m0,
+                    orbit::wrap_fast(geom.u_node_chaser_rad - (u_a + PI), PI, 1.0 / PI),
+                    m0 / ca.n,
+                )
+            };
+            let terms = PairTerms {
+                ra,
+                va: ca.v,
+                sqrt_2ra: (2.0 * ra).sqrt(),
+                tof_coef: PI / (8.0 * mu).sqrt(),
+                plane: 2.0 * geom.sin_half,
+                k_chaser: ca.orbit.u0_rad + geom.sigma_rad,
+                nt,
+                dv_term: tb.dv_term,
+                t_term: tb.t_term,
+                kappa: p.kappa,
+                coplanar: geom.coplanar,
+                m0,
+                m1,
+                w,
+                phi_a: dn * t_s,
+                phi_b: dn * (t_s + w),
+            };
+            // the two chaser-dependent radii, then the fixed offsets
+            near.clear();
+            for rp in [ra + p.coe_fraction * (rt - ra), ra] {
+                near.push(&self.chaser_radius_static(rp, b));
+            }
+            let n2 = &*near;
+            fill_lanes(
+                &terms,
+                &n2.r_p,
+                &n2.valid,
+                &n2.below,
+                &n2.t2,
+                &n2.dvh2,
+                &n2.v_p,
+                &n2.inv_np,
+                &n2.inv_rho,
+                &n2.sqrt_2rp,
+                &n2.k_part,
+                lanes,
+                0,
+            );
+            let s = &self.soa;
+            let r = b * n_off..(b + 1) * n_off;
+            fill_lanes(
+                &terms,
+                &s.r_p[r.clone()],
+                &s.valid[r.clone()],
+                &s.below[r.clone()],
+                &s.t2[r.clone()],
+                &s.dvh2[r.clone()],
+                &s.v_p[r.clone()],
+                &s.inv_np[r.clone()],
+                &s.inv_rho[r.clone()],
+                &s.sqrt_2rp[r.clone()],
+                &s.k_part[r],
+                lanes,
+                2,
+            );
+            // the choice, in option index order (mode A, then mode B), as Row::evaluate;
+            // selects instead of branches (the comparisons are unpredictable)
+            let (mut bj, mut bi) = (f64::INFINITY, usize::MAX);
+            let (mut aj, mut ai) = (f64::INFINITY, usize::MAX);
+            let mut scan = |base: usize, j: &[f64], dv: &[f64], dt: &[f64], ok: &[bool]| {
+                for c in 0..c_n {
+                    let jc = if ok[c] { j[c] } else { f64::INFINITY };
+                    let any = jc < aj - J_TIE_KM_S;
+                    aj = if any { jc } else { aj };
+                    ai = if any { base + c } else { ai };
+                    let feas = (dv[c] <= dv_lim) & (dt[c] <= t_lim) & (jc < bj - J_TIE_KM_S);
+                    bj = if feas { jc } else { bj };
+                    bi = if feas { base + c } else { bi };
+                }
+            };
+            scan(0, &lanes.ja, &lanes.dva, &lanes.dta, &lanes.oka);
+            scan(c_n, &lanes.jb, &lanes.dvb, &lanes.dtb, &lanes.okb);
+            let (feasible, i) = if bi != usize::MAX {
+                (true, bi)
+            } else {
+                (false, ai)
+            };
+            out.push(if i == usize::MAX {
+                Transfer {
+                    dv_km_s: 0.0,
+                    dt_s: 0.0,
+                    feasible,
+                    option: u16::MAX,
+                }
+            } else if i < c_n {
+                Transfer {
+                    dv_km_s: lanes.dva[i],
+                    dt_s: lanes.dta[i],
+                    feasible,
+                    option: i as u16,
+                }
+            } else {
+                Transfer {
+                    dv_km_s: lanes.dvb[i - c_n],
+                    dt_s: lanes.dtb[i - c_n],
+                    feasible,
+                    option: i as u16,
+                }
+            });
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use rand::{Rng, SeedableRng};
+
+    use crate::env::{DebrisField, EnvConfig, FieldTables};
+    use crate::orbit::{CircularOrbit, DAY_S};
+
+    use super::SweepScratch;
+
+    /// Sweep and cached row agree bit for bit on random fields, times and budgets, including
+    /// skipped targets, the station's dwell, empty tanks and a debris in the station's plane.
+    #[test]
+    fn sweep_equals_row_evaluation_bit_for_bit() {
+        let cfg = EnvConfig::default();
+        let p = Arc::new(cfg.physics());
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+        let mut scratch = SweepScratch::default();
+        let mut out = Vec::new();
+        let (mut feasible, mut infeasible, mut skipped, mut coplanar) = (0, 0, 0, 0);
+        for f in 0..30 {
+            let mut field = DebrisField::sample(&mut rng, &cfg);
+            if f % 3 == 0 {
+                // coplanar with the station, and with another debris
+                let s = p.station;
+                field.debris[0] = CircularOrbit { u0_rad: 1.0, ..s };
+                field.debris[1] = CircularOrbit {
+                    r_km: s.r_km + 20.0,
+                    ..field.debris[0]
+                };
+            }
+            let tables = FieldTables::new(p.clone(), &field.debris);
+            let n_obj = tables.n_objects();
+            for j in 0..6 {
+                // from the coplanar debris and from the station, then anywhere
+                let a = match j {
+                    0 => 0,
+                    1 => n_obj - 1,
+                    _ => rng.random_range(0..n_obj),
+                };
+                let t = rng.random_range(0.0..6.0 * DAY_S);
+                let dv = [0.0, 0.02, rng.random_range(0.05..3.0)][rng.random_range(0..3)];
+                let t_rem = rng.random_range(0.0..7.0 * DAY_S);
+                let skip = |b: usize| b < n_obj - 1 && (b * 7 + a).is_multiple_of(5);
+                tables.sweep(a, t, dv, t_rem, skip, &mut scratch, &mut out);
+                assert_eq!(out.len(), n_obj);
+                let row = tables.row(a);
+                for (b, got) in out.iter().enumerate() {
+                    if skip(b) {
+                        assert_eq!(*got, crate::env::Transfer::SKIPPED);
+                        skipped += 1;
+                        continue;
+                    }
+                    let extra = if b == n_obj - 1 {
+                        p.refuel_dwell_s
+                    } else {
+                        0.0
+                    };
+                    let want = row.evaluate(&tables, b, t, dv, t_rem, extra);
+                    coplanar += usize::from(a != b && row.pairs[b].geom.coplanar);
+                    assert_eq!(*got, want, "field {f}, from {a} to {b}");
+                    assert_eq!(
+                        tables.option_detail(a, b, want.option.min(31)),
+                        row.option_detail(&tables, b, want.option.min(31))
+                    );
+                    if want.feasible {
+                        feasible += 1;
+                    } else {
+                        infeasible += 1;
+                    }
+                }
+            }
+        }
+        assert!(feasible > 1000 && infeasible > 1000 && skipped > 100);
+        assert!(coplanar >= 20, "{coplanar} coplanar pairs");
+    }
+}
