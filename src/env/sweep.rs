@@ -123,33 +123,22 @@ struct PairTerms {
     phi_b: f64,
 }
 
-/// Per-candidate results: J, Δv, Δt and validity in both modes.
+/// Per-option results in option index order (mode A's C candidates, then mode B's): J (+∞
+/// for an option that does not exist), Δv and Δt.
 #[derive(Default)]
 struct Lanes {
-    ja: Vec<f64>,
-    dva: Vec<f64>,
-    dta: Vec<f64>,
-    oka: Vec<bool>,
-    jb: Vec<f64>,
-    dvb: Vec<f64>,
-    dtb: Vec<f64>,
-    okb: Vec<bool>,
+    j: Vec<f64>,
+    dv: Vec<f64>,
+    dt: Vec<f64>,
+    /// J where the option fits the resources, else +∞.
+    jf: Vec<f64>,
 }
 
 impl Lanes {
-    fn resize(&mut self, n: usize) {
-        for v in [
-            &mut self.ja,
-            &mut self.dva,
-            &mut self.dta,
-            &mut self.jb,
-            &mut self.dvb,
-            &mut self.dtb,
-        ] {
-            v.resize(n, 0.0);
+    fn resize(&mut self, c_n: usize) {
+        for v in [&mut self.j, &mut self.dv, &mut self.dt] {
+            v.resize(2 * c_n, 0.0);
         }
-        self.oka.resize(n, false);
-        self.okb.resize(n, false);
     }
 }
 
@@ -190,14 +179,13 @@ fn lanes_body(
     let (valid, below, t2, dvh2) = (&valid[..n], &below[..n], &t2[..n], &dvh2[..n]);
     let (v_p, inv_np, inv_rho) = (&v_p[..n], &inv_np[..n], &inv_rho[..n]);
     let (sqrt_2rp, k_part) = (&sqrt_2rp[..n], &k_part[..n]);
-    let ja = &mut out.ja[base..base + n];
-    let dva = &mut out.dva[base..base + n];
-    let dta = &mut out.dta[base..base + n];
-    let oka = &mut out.oka[base..base + n];
-    let jb = &mut out.jb[base..base + n];
-    let dvb = &mut out.dvb[base..base + n];
-    let dtb = &mut out.dtb[base..base + n];
-    let okb = &mut out.okb[base..base + n];
+    let c_n = out.j.len() / 2;
+    let (ja, jb) = out.j.split_at_mut(c_n);
+    let (dva, dvb) = out.dv.split_at_mut(c_n);
+    let (dta, dtb) = out.dt.split_at_mut(c_n);
+    let (ja, jb) = (&mut ja[base..base + n], &mut jb[base..base + n]);
+    let (dva, dvb) = (&mut dva[base..base + n], &mut dvb[base..base + n]);
+    let (dta, dtb) = (&mut dta[base..base + n], &mut dtb[base..base + n]);
     for i in 0..n {
         let rp = r_p[i];
         let leg1 = (rp - p.ra).abs() > LEG1_TOL_KM;
@@ -225,14 +213,21 @@ fn lanes_body(
         let ok = valid[i] > 0.5;
         let d_a = tau_a + fixed_t;
         let d_b = p.w + tau_b + fixed_t;
-        ja[i] = dv_a + p.kappa * d_a;
+        let ok_a = ok & (p.coplanar | (m * inv_np[i] <= tau_a));
+        ja[i] = if ok_a {
+            dv_a + p.kappa * d_a
+        } else {
+            f64::INFINITY
+        };
         dva[i] = dv_a;
         dta[i] = d_a;
-        oka[i] = ok & (p.coplanar | (m * inv_np[i] <= tau_a));
-        jb[i] = dv_b + p.kappa * d_b;
+        jb[i] = if ok {
+            dv_b + p.kappa * d_b
+        } else {
+            f64::INFINITY
+        };
         dvb[i] = dv_b;
         dtb[i] = d_b;
-        okb[i] = ok;
     }
 }
 
@@ -288,6 +283,62 @@ fn fill_lanes(
     lanes_body(
         p, r_p, valid, below, t2, dvh2, v_p, inv_np, inv_rho, sqrt_2rp, k_part, out, base,
     )
+}
+
+/// The choice of [`Row::evaluate`](super::transfer::Row::evaluate) over the options in `l`:
+/// (whether a feasible option exists, index of the chosen option or `usize::MAX` if none).
+///
+/// The rule is sequential: in index order an option replaces the best when its J is lower by
+/// more than the tie tolerance. Its result always lies within the tolerance of the minimum J
+/// (after the minimiser is seen the best is at most min + tol, and it only decreases), so when
+/// the minimiser is the only option within min + tol it is the answer. That is found with
+/// two branch-free passes (minimum, then count); only true near-ties (direct in modes A and B,
+/// say) take the sequential scan.
+#[inline]
+fn choose(l: &mut Lanes, dv_lim: f64, t_lim: f64) -> (bool, usize) {
+    let n = l.j.len();
+    l.jf.resize(n, 0.0);
+    let (j, dv, dt, jf) = (&l.j[..n], &l.dv[..n], &l.dt[..n], &mut l.jf[..n]);
+    for i in 0..n {
+        jf[i] = if (dv[i] <= dv_lim) & (dt[i] <= t_lim) {
+            j[i]
+        } else {
+            f64::INFINITY
+        };
+    }
+    let feas = pick(jf);
+    if feas != usize::MAX {
+        return (true, feas);
+    }
+    (false, pick(j))
+}
+
+/// Index of the option the sequential tie rule chooses among `v` (`usize::MAX` if all are +∞).
+#[inline]
+fn pick(v: &[f64]) -> usize {
+    let m = v
+        .iter()
+        .fold(f64::INFINITY, |m, &x| if x < m { x } else { m });
+    if m == f64::INFINITY {
+        return usize::MAX;
+    }
+    let bar = m + J_TIE_KM_S;
+    let (mut count, mut at) = (0u32, 0usize);
+    for (i, &x) in v.iter().enumerate() {
+        let hit = x <= bar;
+        count += u32::from(hit);
+        at = if hit { i } else { at };
+    }
+    if count == 1 {
+        return at;
+    }
+    let (mut best, mut at) = (f64::INFINITY, usize::MAX);
+    for (i, &x) in v.iter().enumerate() {
+        if x < best - J_TIE_KM_S {
+            (best, at) = (x, i);
+        }
+    }
+    at
 }
 
 /// Scratch buffers of [`FieldTables::sweep`], reusable across calls.
@@ -407,28 +458,7 @@ impl FieldTables {
                 lanes,
                 2,
             );
-            // the choice, in option index order (mode A, then mode B), as Row::evaluate;
-            // selects instead of branches (the comparisons are unpredictable)
-            let (mut bj, mut bi) = (f64::INFINITY, usize::MAX);
-            let (mut aj, mut ai) = (f64::INFINITY, usize::MAX);
-            let mut scan = |base: usize, j: &[f64], dv: &[f64], dt: &[f64], ok: &[bool]| {
-                for c in 0..c_n {
-                    let jc = if ok[c] { j[c] } else { f64::INFINITY };
-                    let any = jc < aj - J_TIE_KM_S;
-                    aj = if any { jc } else { aj };
-                    ai = if any { base + c } else { ai };
-                    let feas = (dv[c] <= dv_lim) & (dt[c] <= t_lim) & (jc < bj - J_TIE_KM_S);
-                    bj = if feas { jc } else { bj };
-                    bi = if feas { base + c } else { bi };
-                }
-            };
-            scan(0, &lanes.ja, &lanes.dva, &lanes.dta, &lanes.oka);
-            scan(c_n, &lanes.jb, &lanes.dvb, &lanes.dtb, &lanes.okb);
-            let (feasible, i) = if bi != usize::MAX {
-                (true, bi)
-            } else {
-                (false, ai)
-            };
+            let (feasible, i) = choose(lanes, dv_lim, t_lim);
             out.push(if i == usize::MAX {
                 Transfer {
                     dv_km_s: 0.0,
@@ -436,17 +466,10 @@ impl FieldTables {
                     feasible,
                     option: u16::MAX,
                 }
-            } else if i < c_n {
-                Transfer {
-                    dv_km_s: lanes.dva[i],
-                    dt_s: lanes.dta[i],
-                    feasible,
-                    option: i as u16,
-                }
             } else {
                 Transfer {
-                    dv_km_s: lanes.dvb[i - c_n],
-                    dt_s: lanes.dtb[i - c_n],
+                    dv_km_s: lanes.dv[i],
+                    dt_s: lanes.dt[i],
                     feasible,
                     option: i as u16,
                 }
