@@ -15,31 +15,20 @@ use rand::{Rng, SeedableRng};
 fn env_step(c: &mut Criterion) {
     let cfg = EnvConfig::default();
     let mut g = c.benchmark_group("env");
-    // the training env: every step sweeps the whole transfer table (no row cache)
+    // an env that reads every observation (as the vectorized env runs it), stepping onto an
+    // object whose transfer row a clone has already built (as in search)
     let mut base = AdrEnv::new(cfg.clone(), 1).unwrap();
-    base.set_eager_transfers(true); // as the vectorized env runs it: every observation is read
+    base.set_eager_transfers(true);
     let a0 = valid_actions(base.action_masks()).next().unwrap();
     let mut obs = vec![0f32; base.obs_size()];
-    g.bench_function("step+mask+obs (training env, sweep)", |b| {
-        b.iter_batched(
-            || base.clone(),
-            |mut e| {
-                let s = e.step(a0);
-                e.write_observation(&mut obs);
-                black_box((s, e.action_masks()[0]));
-            },
-            criterion::BatchSize::SmallInput,
-        )
-    });
-    // the search env (lazy) reading the whole table, its row already cached by a clone
-    let mut lazy = AdrEnv::new(cfg.clone(), 1).unwrap();
-    lazy.set_eager_transfers(false);
-    let mut warm = lazy.clone();
+    let cached = base.clone();
+    let mut warm = cached.clone();
+    warm.set_eager_transfers(false);
     warm.step(a0);
     let _ = warm.transfers();
-    g.bench_function("step+mask+obs (search env, row cached)", |b| {
+    g.bench_function("step+mask+obs (row cached)", |b| {
         b.iter_batched(
-            || lazy.clone(),
+            || cached.clone(),
             |mut e| {
                 let s = e.step(a0);
                 e.write_observation(&mut obs);
@@ -48,8 +37,25 @@ fn env_step(c: &mut Criterion) {
             criterion::BatchSize::SmallInput,
         )
     });
-    // the same onto an object whose row is built first
+    // the same onto an object no clone has visited: the fused sweep (what training does)
     let field = DebrisField::from_seed(9, &cfg);
+    g.bench_function("step+mask+obs (row cold: sweep)", |b| {
+        b.iter_batched(
+            || {
+                let mut e = AdrEnv::new(cfg.clone(), 0).unwrap();
+                e.set_eager_transfers(true);
+                e.reset_with(&field, cfg.mission());
+                e
+            },
+            |mut e| {
+                let s = e.step(a0);
+                e.write_observation(&mut obs);
+                black_box(s);
+            },
+            criterion::BatchSize::SmallInput,
+        )
+    });
+    // a search env (lazy: mask by early exit) building the row, then reading the whole table
     g.bench_function("step+mask+obs (search env, row cold)", |b| {
         b.iter_batched(
             || {

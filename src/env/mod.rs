@@ -191,7 +191,9 @@ impl AdrEnv {
         let phys = &tables.phys;
         if phys.reserve_return || self.eager {
             // the reserve test needs the chosen option's Δv, and an eager env wants the table
-            let tr = if self.eager {
+            // a row some clone already built is the cheapest source; otherwise an eager env
+            // (one visit per object per episode) sweeps rather than building a row
+            let tr = if self.eager && tables.cached_row(self.at).is_none() {
                 self.sweep_transfers()
             } else {
                 self.compute_transfers()

@@ -35,8 +35,9 @@ pub(crate) struct OffsetSoa {
 }
 
 impl OffsetSoa {
-    pub(crate) fn with_capacity(n: usize) -> Self {
-        let v = || Vec::with_capacity(n);
+    /// `n` entries, to be filled with [`set`](Self::set).
+    pub(crate) fn zeroed(n: usize) -> Self {
+        let v = || vec![0.0; n];
         OffsetSoa {
             r_p: v(),
             valid: v(),
@@ -98,6 +99,82 @@ impl OffsetSoa {
         self.sqrt_2rp.push(o.sqrt_2rp);
         self.k_part.push(o.k_part);
     }
+}
+
+/// Per-target inputs of [`fill_offsets`].
+pub(crate) struct TargetTerms {
+    pub mu: f64,
+    pub r_t: f64,
+    pub v_t: f64,
+    pub n_t: f64,
+    pub u0_t: f64,
+    pub stand_off_km: f64,
+    pub min_drift_offset_km: f64,
+    pub band_lo_km: f64,
+    pub band_hi_km: f64,
+}
+
+/// The fixed-offset entries of one target, `out[base..base + offsets.len()]`: the same
+/// values as `radius_static` for r_p = r_t + offset, in one vectorisable loop.
+#[inline(always)]
+fn fill_offsets_body(t: &TargetTerms, offsets: &[f64], out: &mut OffsetSoa, base: usize) {
+    let n = offsets.len();
+    let r = base..base + n;
+    let (r_p, valid, below) = (
+        &mut out.r_p[r.clone()],
+        &mut out.valid[r.clone()],
+        &mut out.below[r.clone()],
+    );
+    let (t2, dvh2, v_p) = (
+        &mut out.t2[r.clone()],
+        &mut out.dvh2[r.clone()],
+        &mut out.v_p[r.clone()],
+    );
+    let (inv_np, inv_rho) = (&mut out.inv_np[r.clone()], &mut out.inv_rho[r.clone()]);
+    let (sqrt_2rp, k_part) = (&mut out.sqrt_2rp[r.clone()], &mut out.k_part[r]);
+    let k0 = t.stand_off_km / t.r_t - t.u0_t;
+    for i in 0..n {
+        let rt = t.r_t;
+        let rp = rt + offsets[i];
+        let ok = ((rp - rt).abs() >= t.min_drift_offset_km)
+            & (rp >= t.band_lo_km - 1e-9)
+            & (rp <= t.band_hi_km + 1e-9);
+        let vp = (t.mu / rp).sqrt();
+        let np = vp / rp;
+        let a = 0.5 * (rp + rt);
+        let tof = PI * (a * a * a / t.mu).sqrt();
+        let sum = rp + rt;
+        let dvh = (vp * ((2.0 * rt / sum).sqrt() - 1.0)).abs()
+            + (t.v_t * (1.0 - (2.0 * rp / sum).sqrt())).abs();
+        r_p[i] = rp;
+        valid[i] = if ok { 1.0 } else { 0.0 };
+        below[i] = if rp < rt { 1.0 } else { 0.0 };
+        t2[i] = tof;
+        dvh2[i] = dvh;
+        v_p[i] = vp;
+        inv_np[i] = 1.0 / np;
+        inv_rho[i] = 1.0 / (np - t.n_t).abs();
+        sqrt_2rp[i] = (2.0 * rp).sqrt();
+        k_part[i] = k0 - t.n_t * tof + PI;
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn fill_offsets_avx2(t: &TargetTerms, offsets: &[f64], out: &mut OffsetSoa, base: usize) {
+    fill_offsets_body(t, offsets, out, base)
+}
+
+/// See [`fill_offsets_body`]; AVX2 where the CPU has it (same values either way: every
+/// operation is correctly rounded in both).
+pub(crate) fn fill_offsets(t: &TargetTerms, offsets: &[f64], out: &mut OffsetSoa, base: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        unsafe { fill_offsets_avx2(t, offsets, out, base) };
+        return;
+    }
+    fill_offsets_body(t, offsets, out, base)
 }
 
 /// What every candidate of one (chaser, target) pair shares at one time.

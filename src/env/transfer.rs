@@ -15,7 +15,7 @@
 use std::sync::{Arc, OnceLock};
 
 use crate::env::config::Physics;
-use crate::env::sweep::OffsetSoa;
+use crate::env::sweep::{OffsetSoa, TargetTerms, fill_offsets};
 use crate::orbit::{self, CircularOrbit, NodeAngles, NodeGeometry, PlaneFrame, TWO_PI};
 
 const PI: f64 = std::f64::consts::PI;
@@ -34,9 +34,6 @@ pub const LEG1_TOL_KM: f64 = 1e-6;
 /// that offset. The reference breaks these by rounding noise; spec §7.3 states that the lowest
 /// index (direct/A) wins, which this tolerance makes deterministic.
 pub const J_TIE_KM_S: f64 = 1e-12;
-/// Rounding allowance of the lower bounds of J used to skip options (their float sums are
-/// ordered differently from J's; the gap is a few ulp of a few km/s, ~1e-15).
-const LB_SLACK_KM_S: f64 = 1e-13;
 
 /// Where the plane change happens (spec §4.4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -295,10 +292,6 @@ pub struct CandStatic {
     pub dv_a: f64,
     /// Total Δv of mode B, km/s.
     pub dv_b: f64,
-    /// Lower bound of J in mode A: dv_a + κ·fixed_t (the phase wait τ is ≥ 0).
-    pub lb_a: f64,
-    /// The same in mode B before its node wait: dv_b + κ·fixed_t.
-    pub lb_b: f64,
 }
 
 /// Static data of one (chaser object, target) pair.
@@ -393,18 +386,6 @@ impl Pick {
             self.best = (j, dv, dt, idx as u16);
         }
     }
-
-    /// Whether an option with J ≥ `lb` (to rounding), Δv `dv` and Δt ≥ `min_t` can replace
-    /// neither best.
-    #[inline]
-    fn beaten(&self, lb: f64, dv: f64, min_t: f64) -> bool {
-        let bar = if dv <= self.dv_lim && min_t <= self.t_lim {
-            self.best_any.0.max(self.best.0)
-        } else {
-            self.best_any.0
-        };
-        lb >= bar - J_TIE_KM_S + LB_SLACK_KM_S
-    }
 }
 
 /// All pairs from one chaser object, computed when the chaser first sits on that object.
@@ -493,16 +474,21 @@ impl FieldTables {
                 }
             })
             .collect();
-        let mut soa = OffsetSoa::with_capacity(objects.len() * phys.offsets_km.len());
-        for t in &objects {
-            let rt = t.orbit.r_km;
-            for &o in &phys.offsets_km {
-                let rp = rt + o;
-                let valid = (rp - rt).abs() >= phys.min_drift_offset_km
-                    && rp >= phys.band_lo_km - 1e-9
-                    && rp <= phys.band_hi_km + 1e-9;
-                soa.push(&radius_static(&phys, t, rp, valid));
-            }
+        let n_off = phys.offsets_km.len();
+        let mut soa = OffsetSoa::zeroed(objects.len() * n_off);
+        for (k, t) in objects.iter().enumerate() {
+            let terms = TargetTerms {
+                mu,
+                r_t: t.orbit.r_km,
+                v_t: t.v,
+                n_t: t.n,
+                u0_t: t.orbit.u0_rad,
+                stand_off_km: phys.stand_off_km,
+                min_drift_offset_km: phys.min_drift_offset_km,
+                band_lo_km: phys.band_lo_km,
+                band_hi_km: phys.band_hi_km,
+            };
+            fill_offsets(&terms, &phys.offsets_km, &mut soa, k * n_off);
         }
         let rows = (0..objects.len()).map(|_| OnceLock::new()).collect();
         FieldTables {
@@ -547,6 +533,11 @@ impl FieldTables {
         self.phys.n_candidates()
     }
 
+    /// The row of chaser object `a` if some clone has already built it.
+    pub fn cached_row(&self, a: usize) -> Option<&Row> {
+        self.rows[a].get()
+    }
+
     /// The row of chaser object `a`, computed on first use.
     pub fn row(&self, a: usize) -> &Row {
         self.rows[a].get_or_init(|| self.build_row(a))
@@ -555,7 +546,6 @@ impl FieldTables {
     fn build_row(&self, a: usize) -> Row {
         let p = &*self.phys;
         let mu = p.mu;
-        let kappa = p.kappa;
         let ca = &self.objects[a];
         let ra = ca.orbit.r_km;
         let va = ca.v;
@@ -608,8 +598,6 @@ impl FieldTables {
                     fixed_t,
                     dv_a,
                     dv_b,
-                    lb_a: dv_a + kappa * fixed_t,
-                    lb_b: dv_b + kappa * fixed_t,
                 });
             };
             // the two chaser-dependent radii: co-elliptic fraction of the gap, and direct
@@ -658,23 +646,17 @@ impl Row {
             dv_lim,
             t_lim,
         };
-        // Options in index order, each replacing the best when its J is lower by more than the
-        // tie tolerance. An option whose lower bound of J could replace neither best is skipped
-        // before its phase wait is computed: exactly the options that cannot change the result.
+        // options in index order, each replacing the best when its J is lower by more than the
+        // tie tolerance
         for (c, s) in cands.iter().enumerate() {
-            if !s.valid || pk.beaten(s.lb_a, s.dv_a, s.fixed_t) {
-                continue;
-            }
             if let Some(dt) = ph.dt_a(s) {
                 pk.consider(c, s.dv_a, dt);
             }
         }
-        let wait_j = kappa * ph.w;
         for (c, s) in cands.iter().enumerate() {
-            if !s.valid || pk.beaten(s.lb_b + wait_j, s.dv_b, s.fixed_t + ph.w) {
-                continue;
+            if s.valid {
+                pk.consider(c_n + c, s.dv_b, ph.dt_b(s));
             }
-            pk.consider(c_n + c, s.dv_b, ph.dt_b(s));
         }
         let (best, best_any) = (pk.best, pk.best_any);
         let (feasible, pick) = if best.3 != u16::MAX {
