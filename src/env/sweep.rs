@@ -11,7 +11,7 @@
 //! as row build + evaluate, so the two give bit-identical tables (tested).
 
 use super::transfer::{
-    DV_TOL, FieldTables, J_TIE_KM_S, LEG1_TOL_KM, OffsetStatic, T_TOL, Transfer,
+    DV_TOL, FieldTables, J_TIE_KM_S, LEG1_TOL_KM, ObjectStatic, OffsetStatic, T_TOL, Transfer,
 };
 use crate::orbit::{self, NodeAngles, TWO_PI};
 
@@ -177,20 +177,87 @@ pub(crate) fn fill_offsets(t: &TargetTerms, offsets: &[f64], out: &mut OffsetSoa
     fill_offsets_body(t, offsets, out, base)
 }
 
-/// What every candidate of one (chaser, target) pair shares at one time.
+/// What every candidate of one (chaser object, target) pair shares, fixed in time; with
+/// [`candidate`](Self::candidate), the one formula for a candidate's statics that both the row
+/// build and the sweep use.
 #[derive(Clone, Copy)]
-struct PairTerms {
+pub(crate) struct PairStatics {
     ra: f64,
     va: f64,
     sqrt_2ra: f64,
+    /// π/sqrt(8μ): leg 1's Hohmann time π·sqrt(((ra + rp)/2)³/μ) is tof_coef·s·sqrt(s), s = ra + rp.
     tof_coef: f64,
     /// 2 sin(θ/2).
     plane: f64,
-    /// u0_c + σ.
+    /// The chaser's part of k: its phase at t = 0 plus σ.
     k_chaser: f64,
     nt: f64,
     dv_term: f64,
     t_term: f64,
+}
+
+/// A candidate's statics from [`PairStatics::candidate`].
+pub(crate) struct CandTerms {
+    pub leg1: bool,
+    pub fixed_t: f64,
+    pub dv_a: f64,
+    pub dv_b: f64,
+    pub k: f64,
+}
+
+impl PairStatics {
+    pub(crate) fn new(mu: f64, ca: &ObjectStatic, tb: &ObjectStatic, geom: &NodeAngles) -> Self {
+        PairStatics {
+            ra: ca.orbit.r_km,
+            va: ca.v,
+            sqrt_2ra: (2.0 * ca.orbit.r_km).sqrt(),
+            tof_coef: PI / (8.0 * mu).sqrt(),
+            plane: 2.0 * geom.sin_half,
+            k_chaser: ca.orbit.u0_rad + geom.sigma_rad,
+            nt: tb.n,
+            dv_term: tb.dv_term,
+            t_term: tb.t_term,
+        }
+    }
+
+    /// Leg 1 present, fixed time t1 + t2 + t_term, total Δv of modes A and B, and the constant
+    /// k of the phase equation, of the candidate with the given target-side statics.
+    #[inline(always)]
+    pub(crate) fn candidate(
+        &self,
+        rp: f64,
+        sqrt_2rp: f64,
+        v_p: f64,
+        t2: f64,
+        dvh2: f64,
+        k_part: f64,
+    ) -> CandTerms {
+        let leg1 = (rp - self.ra).abs() > LEG1_TOL_KM;
+        let sum = self.ra + rp;
+        let q = sum.sqrt();
+        let iq = 1.0 / q;
+        let t1 = if leg1 { self.tof_coef * sum * q } else { 0.0 };
+        let dvh1 = if leg1 {
+            (self.va * (sqrt_2rp * iq - 1.0)).abs() + (v_p * (1.0 - self.sqrt_2ra * iq)).abs()
+        } else {
+            0.0
+        };
+        let a1 = if leg1 { PI } else { 0.0 };
+        let dvh = dvh1 + dvh2 + self.dv_term;
+        CandTerms {
+            leg1,
+            fixed_t: t1 + t2 + self.t_term,
+            dv_a: self.plane * v_p + dvh,
+            dv_b: self.plane * self.va + dvh,
+            k: k_part + self.k_chaser - self.nt * t1 + a1,
+        }
+    }
+}
+
+/// What every candidate of one (chaser, target) pair shares at one time.
+#[derive(Clone, Copy)]
+struct PairTerms {
+    stat: PairStatics,
     kappa: f64,
     coplanar: bool,
     m0: f64,
@@ -264,23 +331,15 @@ fn lanes_body(
     let (dva, dvb) = (&mut dva[base..base + n], &mut dvb[base..base + n]);
     let (dta, dtb) = (&mut dta[base..base + n], &mut dtb[base..base + n]);
     for i in 0..n {
-        let rp = r_p[i];
-        let leg1 = (rp - p.ra).abs() > LEG1_TOL_KM;
-        let sum = p.ra + rp;
-        let q = sum.sqrt();
-        let iq = 1.0 / q;
-        let t1 = if leg1 { p.tof_coef * sum * q } else { 0.0 };
-        let dvh1 = if leg1 {
-            (p.va * (sqrt_2rp[i] * iq - 1.0)).abs() + (v_p[i] * (1.0 - p.sqrt_2ra * iq)).abs()
-        } else {
-            0.0
-        };
-        let a1 = if leg1 { PI } else { 0.0 };
-        let dvh = dvh1 + dvh2[i] + p.dv_term;
-        let fixed_t = t1 + t2[i] + p.t_term;
-        let dv_a = p.plane * v_p[i] + dvh;
-        let dv_b = p.plane * p.va + dvh;
-        let k = k_part[i] + p.k_chaser - p.nt * t1 + a1;
+        let CandTerms {
+            leg1,
+            fixed_t,
+            dv_a,
+            dv_b,
+            k,
+        } = p
+            .stat
+            .candidate(r_p[i], sqrt_2rp[i], v_p[i], t2[i], dvh2[i], k_part[i]);
         let bl = below[i] > 0.5;
         let xa = k - p.phi_a;
         let tau_a = wrap(if bl { -xa } else { xa }) * inv_rho[i];
@@ -480,15 +539,7 @@ impl FieldTables {
                 )
             };
             let terms = PairTerms {
-                ra,
-                va: ca.v,
-                sqrt_2ra: (2.0 * ra).sqrt(),
-                tof_coef: PI / (8.0 * mu).sqrt(),
-                plane: 2.0 * geom.sin_half,
-                k_chaser: ca.orbit.u0_rad + geom.sigma_rad,
-                nt,
-                dv_term: tb.dv_term,
-                t_term: tb.t_term,
+                stat: PairStatics::new(mu, ca, tb, &geom),
                 kappa: p.kappa,
                 coplanar: geom.coplanar,
                 m0,

@@ -2,20 +2,25 @@
 //! phasing radii × 2 plane-change modes, chosen by J = Δv + κ·Δt over the
 //! feasible options with the lowest index winning ties.
 //!
-//! Two implementations of the same model:
+//! Three implementations of the same model:
 //! - [`evaluate_pair`]: a literal scalar port of the reference's
 //!   `evaluate_pair_scalar`, returning every option. Used by tests and tools.
-//! - [`FieldTables`] + [`Row::evaluate`]: the fast path the environment uses.
-//!   Everything that depends only on the two orbits (plane geometry, leg times
-//!   and costs, the constant part of the phase equation) is computed once per
-//!   (chaser object, target) pair and shared through an `Arc`; a step then costs
-//!   only the phase terms (one multiply-subtract and one wrap per option).
-//!   The two agree to rounding (tested).
+//! - [`FieldTables`] + [`Row::evaluate`]: the fast path of search. Everything
+//!   that depends only on the two orbits (plane geometry, leg times and costs,
+//!   the constant part of the phase equation) is computed once per (chaser
+//!   object, target) pair, on first use, and shared by all clones through an
+//!   `Arc`; a step then costs only the phase terms (one multiply-subtract and
+//!   one wrap per option).
+//! - [`FieldTables::sweep`] (`sweep.rs`): the whole table from one object in one
+//!   fused pass without a row, for training envs, which sit on each object once
+//!   per episode. Bit-identical to the row path (tested).
+//!
+//! The fast paths agree with the scalar port to rounding (tested).
 
 use std::sync::{Arc, OnceLock};
 
 use crate::env::config::Physics;
-use crate::env::sweep::{OffsetSoa, TargetTerms, fill_offsets};
+use crate::env::sweep::{OffsetSoa, PairStatics, TargetTerms, fill_offsets};
 use crate::orbit::{self, CircularOrbit, NodeAngles, NodeGeometry, PlaneFrame, TWO_PI};
 
 const PI: f64 = std::f64::consts::PI;
@@ -545,62 +550,36 @@ impl FieldTables {
 
     fn build_row(&self, a: usize) -> Row {
         let p = &*self.phys;
-        let mu = p.mu;
         let ca = &self.objects[a];
         let ra = ca.orbit.r_km;
-        let va = ca.v;
-        let sqrt_2ra = (2.0 * ra).sqrt();
-        // leg-1 Hohmann time π·sqrt(((ra + rp)/2)³/μ) = tof_coef · s·sqrt(s) with s = ra + rp
-        let tof_coef = PI / (8.0 * mu).sqrt();
         let c_n = p.n_candidates();
         let n_off = p.offsets_km.len();
         let mut pairs = Vec::with_capacity(self.objects.len());
         let mut cands = Vec::with_capacity(self.objects.len() * c_n);
         for (b, tb) in self.objects.iter().enumerate() {
             let geom = NodeAngles::between(&ca.frame, &tb.frame);
-            let rt = tb.orbit.r_km;
-            let nt = tb.n;
-            // the chaser's part of k: its phase at t = 0 plus σ
-            let k_chaser = ca.orbit.u0_rad + geom.sigma_rad;
-            let plane_a = 2.0 * geom.sin_half;
+            let ps = PairStatics::new(p.mu, ca, tb, &geom);
             let mut push = |o: &OffsetStatic| {
                 if !o.valid {
                     cands.push(CandStatic::default());
                     return;
                 }
-                let rp = o.r_p;
-                let leg1 = (rp - ra).abs() > LEG1_TOL_KM;
-                let (t1, dvh1, a1) = if leg1 {
-                    let sum = ra + rp;
-                    let q = sum.sqrt();
-                    let iq = 1.0 / q;
-                    (
-                        tof_coef * sum * q,
-                        (va * (o.sqrt_2rp * iq - 1.0)).abs()
-                            + (o.v_p * (1.0 - sqrt_2ra * iq)).abs(),
-                        PI,
-                    )
-                } else {
-                    (0.0, 0.0, 0.0)
-                };
-                let dvh = dvh1 + o.dvh2 + tb.dv_term;
-                let fixed_t = t1 + o.t2 + tb.t_term;
-                let dv_a = plane_a * o.v_p + dvh;
-                let dv_b = plane_a * va + dvh;
+                let c = ps.candidate(o.r_p, o.sqrt_2rp, o.v_p, o.t2, o.dvh2, o.k_part);
                 cands.push(CandStatic {
-                    r_p: rp,
+                    r_p: o.r_p,
                     valid: true,
-                    leg1,
+                    leg1: c.leg1,
                     below: o.below,
-                    k: o.k_part + k_chaser - nt * t1 + a1,
+                    k: c.k,
                     inv_rho: o.inv_rho,
                     inv_np: o.inv_np,
-                    fixed_t,
-                    dv_a,
-                    dv_b,
+                    fixed_t: c.fixed_t,
+                    dv_a: c.dv_a,
+                    dv_b: c.dv_b,
                 });
             };
             // the two chaser-dependent radii: co-elliptic fraction of the gap, and direct
+            let rt = tb.orbit.r_km;
             for rp in [ra + p.coe_fraction * (rt - ra), ra] {
                 push(&self.chaser_radius_static(rp, b));
             }
@@ -609,7 +588,7 @@ impl FieldTables {
             }
             pairs.push(PairStatic {
                 geom,
-                dn: nt - ca.n,
+                dn: tb.n - ca.n,
             });
         }
         Row {
