@@ -10,6 +10,7 @@
 //! same index-ordered choice. It performs the same floating-point operations in the same order
 //! as row build + evaluate, so the two give bit-identical tables (tested).
 
+use super::config::Physics;
 use super::transfer::{
     DV_TOL, FieldTables, J_TIE_KM_S, LEG1_TOL_KM, ObjectStatic, OffsetStatic, T_TOL, Transfer,
 };
@@ -68,7 +69,8 @@ impl OffsetSoa {
         }
     }
 
-    fn clear(&mut self) {
+    /// Make every column `n` long.
+    pub(crate) fn resize(&mut self, n: usize) {
         for v in [
             &mut self.r_p,
             &mut self.valid,
@@ -81,27 +83,12 @@ impl OffsetSoa {
             &mut self.sqrt_2rp,
             &mut self.k_part,
         ] {
-            v.clear();
+            v.resize(n, 0.0);
         }
-    }
-
-    #[inline]
-    pub(crate) fn push(&mut self, o: &OffsetStatic) {
-        let f = |b: bool| if b { 1.0 } else { 0.0 };
-        self.r_p.push(o.r_p);
-        self.valid.push(f(o.valid));
-        self.below.push(f(o.below));
-        self.t2.push(o.t2);
-        self.dvh2.push(o.dvh2);
-        self.v_p.push(o.v_p);
-        self.inv_np.push(o.inv_np);
-        self.inv_rho.push(o.inv_rho);
-        self.sqrt_2rp.push(o.sqrt_2rp);
-        self.k_part.push(o.k_part);
     }
 }
 
-/// Per-target inputs of [`fill_offsets`].
+/// Per-target inputs of [`fill_radii`].
 pub(crate) struct TargetTerms {
     pub mu: f64,
     pub r_t: f64,
@@ -114,10 +101,35 @@ pub(crate) struct TargetTerms {
     pub band_hi_km: f64,
 }
 
-/// The fixed-offset entries of one target, `out[base..base + offsets.len()]`: the same
-/// values as `radius_static` for r_p = r_t + offset, in one vectorisable loop.
+impl TargetTerms {
+    pub(crate) fn new(p: &Physics, t: &ObjectStatic) -> Self {
+        TargetTerms {
+            mu: p.mu,
+            r_t: t.orbit.r_km,
+            v_t: t.v,
+            n_t: t.n,
+            u0_t: t.orbit.u0_rad,
+            stand_off_km: p.stand_off_km,
+            min_drift_offset_km: p.min_drift_offset_km,
+            band_lo_km: p.band_lo_km,
+            band_hi_km: p.band_hi_km,
+        }
+    }
+}
+
+/// The target-side statics of phasing radii r_p = `r0` + `offsets[i]` to one target, written to
+/// `out[base..base + offsets.len()]` in one vectorisable loop. A radius is valid when it drifts
+/// (|r_p − r_t| ≥ the minimum offset) and, if `band`, lies in the altitude band (the fixed
+/// offsets; the co-elliptic and direct radii have no band test).
 #[inline(always)]
-fn fill_offsets_body(t: &TargetTerms, offsets: &[f64], out: &mut OffsetSoa, base: usize) {
+fn fill_radii_body(
+    t: &TargetTerms,
+    r0: f64,
+    offsets: &[f64],
+    band: bool,
+    out: &mut OffsetSoa,
+    base: usize,
+) {
     let n = offsets.len();
     let r = base..base + n;
     let (r_p, valid, below) = (
@@ -135,10 +147,9 @@ fn fill_offsets_body(t: &TargetTerms, offsets: &[f64], out: &mut OffsetSoa, base
     let k0 = t.stand_off_km / t.r_t - t.u0_t;
     for i in 0..n {
         let rt = t.r_t;
-        let rp = rt + offsets[i];
-        let ok = ((rp - rt).abs() >= t.min_drift_offset_km)
-            & (rp >= t.band_lo_km - 1e-9)
-            & (rp <= t.band_hi_km + 1e-9);
+        let rp = r0 + offsets[i];
+        let in_band = (rp >= t.band_lo_km - 1e-9) & (rp <= t.band_hi_km + 1e-9);
+        let ok = ((rp - rt).abs() >= t.min_drift_offset_km) & (in_band | !band);
         let vp = (t.mu / rp).sqrt();
         let np = vp / rp;
         let a = 0.5 * (rp + rt);
@@ -161,20 +172,34 @@ fn fill_offsets_body(t: &TargetTerms, offsets: &[f64], out: &mut OffsetSoa, base
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn fill_offsets_avx2(t: &TargetTerms, offsets: &[f64], out: &mut OffsetSoa, base: usize) {
-    fill_offsets_body(t, offsets, out, base)
+unsafe fn fill_radii_avx2(
+    t: &TargetTerms,
+    r0: f64,
+    offsets: &[f64],
+    band: bool,
+    out: &mut OffsetSoa,
+    base: usize,
+) {
+    fill_radii_body(t, r0, offsets, band, out, base)
 }
 
-/// See [`fill_offsets_body`]; AVX2 where the CPU has it (same values either way: every
+/// See [`fill_radii_body`]; AVX2 where the CPU has it (same values either way: every
 /// operation is correctly rounded in both).
-pub(crate) fn fill_offsets(t: &TargetTerms, offsets: &[f64], out: &mut OffsetSoa, base: usize) {
+pub(crate) fn fill_radii(
+    t: &TargetTerms,
+    r0: f64,
+    offsets: &[f64],
+    band: bool,
+    out: &mut OffsetSoa,
+    base: usize,
+) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2 (checked just above).
-        unsafe { fill_offsets_avx2(t, offsets, out, base) };
+        unsafe { fill_radii_avx2(t, r0, offsets, band, out, base) };
         return;
     }
-    fill_offsets_body(t, offsets, out, base)
+    fill_radii_body(t, r0, offsets, band, out, base)
 }
 
 /// What every candidate of one (chaser object, target) pair shares, fixed in time; with
@@ -525,7 +550,6 @@ impl FieldTables {
             };
             let t_lim = t_rem + T_TOL - extra;
             let geom = NodeAngles::between(&ca.frame, &tb.frame);
-            let rt = tb.orbit.r_km;
             let nt = tb.n;
             let dn = nt - ca.n;
             let (m0, m1, w) = if geom.coplanar {
@@ -549,10 +573,7 @@ impl FieldTables {
                 phi_b: dn * (t_s + w),
             };
             // the two chaser-dependent radii, then the fixed offsets
-            near.clear();
-            for rp in [ra + p.coe_fraction * (rt - ra), ra] {
-                near.push(&self.chaser_radius_static(rp, b));
-            }
+            self.chaser_radii(ra, b, near);
             let n2 = &*near;
             fill_lanes(
                 &terms,

@@ -20,7 +20,7 @@
 use std::sync::{Arc, OnceLock};
 
 use crate::env::config::Physics;
-use crate::env::sweep::{OffsetSoa, PairStatics, TargetTerms, fill_offsets};
+use crate::env::sweep::{OffsetSoa, PairStatics, TargetTerms, fill_radii};
 use crate::orbit::{self, CircularOrbit, NodeAngles, NodeGeometry, PlaneFrame, TWO_PI};
 
 const PI: f64 = std::f64::consts::PI;
@@ -427,26 +427,6 @@ impl Transfer {
     };
 }
 
-/// The target-side statics of phasing radius `rp` to target `t`.
-fn radius_static(p: &Physics, t: &ObjectStatic, rp: f64, valid: bool) -> OffsetStatic {
-    let rt = t.orbit.r_km;
-    let vp = orbit::v_circ(p.mu, rp);
-    let np = vp / rp;
-    let t2 = orbit::hohmann_tof(p.mu, rp, rt);
-    OffsetStatic {
-        r_p: rp,
-        valid,
-        below: rp < rt,
-        t2,
-        dvh2: orbit::hohmann_dv_with_speeds(vp, t.v, rp, rt),
-        v_p: vp,
-        inv_np: 1.0 / np,
-        inv_rho: 1.0 / (np - t.n).abs(),
-        sqrt_2rp: (2.0 * rp).sqrt(),
-        k_part: p.stand_off_km / rt - t.orbit.u0_rad - t.n * t2 + PI,
-    }
-}
-
 /// Per-field tables shared by an environment and all its clones.
 #[derive(Debug)]
 pub struct FieldTables {
@@ -482,18 +462,15 @@ impl FieldTables {
         let n_off = phys.offsets_km.len();
         let mut soa = OffsetSoa::zeroed(objects.len() * n_off);
         for (k, t) in objects.iter().enumerate() {
-            let terms = TargetTerms {
-                mu,
-                r_t: t.orbit.r_km,
-                v_t: t.v,
-                n_t: t.n,
-                u0_t: t.orbit.u0_rad,
-                stand_off_km: phys.stand_off_km,
-                min_drift_offset_km: phys.min_drift_offset_km,
-                band_lo_km: phys.band_lo_km,
-                band_hi_km: phys.band_hi_km,
-            };
-            fill_offsets(&terms, &phys.offsets_km, &mut soa, k * n_off);
+            let terms = TargetTerms::new(&phys, t);
+            fill_radii(
+                &terms,
+                t.orbit.r_km,
+                &phys.offsets_km,
+                true,
+                &mut soa,
+                k * n_off,
+            );
         }
         let rows = (0..objects.len()).map(|_| OnceLock::new()).collect();
         FieldTables {
@@ -504,11 +481,16 @@ impl FieldTables {
         }
     }
 
-    /// The statics of a chaser-dependent phasing radius `rp` (co-elliptic or direct) to target `b`.
-    pub(crate) fn chaser_radius_static(&self, rp: f64, b: usize) -> OffsetStatic {
+    /// The statics of the two chaser-dependent phasing radii to target `b` from a chaser at
+    /// radius `ra` — the co-elliptic fraction of the gap, and direct — as entries 0 and 1 of
+    /// `out` (resized to 2).
+    pub(crate) fn chaser_radii(&self, ra: f64, b: usize, out: &mut OffsetSoa) {
+        let p = &*self.phys;
         let tb = &self.objects[b];
-        let valid = (rp - tb.orbit.r_km).abs() >= self.phys.min_drift_offset_km;
-        radius_static(&self.phys, tb, rp, valid)
+        let rt = tb.orbit.r_km;
+        out.resize(2);
+        let radii = [ra + p.coe_fraction * (rt - ra), ra];
+        fill_radii(&TargetTerms::new(p, tb), 0.0, &radii, false, out, 0);
     }
 
     /// Phasing radius (km) and mode of option `option` from object `a` to target `b`, without
@@ -556,6 +538,7 @@ impl FieldTables {
         let n_off = p.offsets_km.len();
         let mut pairs = Vec::with_capacity(self.objects.len());
         let mut cands = Vec::with_capacity(self.objects.len() * c_n);
+        let mut near = OffsetSoa::zeroed(2);
         for (b, tb) in self.objects.iter().enumerate() {
             let geom = NodeAngles::between(&ca.frame, &tb.frame);
             let ps = PairStatics::new(p.mu, ca, tb, &geom);
@@ -579,9 +562,9 @@ impl FieldTables {
                 });
             };
             // the two chaser-dependent radii: co-elliptic fraction of the gap, and direct
-            let rt = tb.orbit.r_km;
-            for rp in [ra + p.coe_fraction * (rt - ra), ra] {
-                push(&self.chaser_radius_static(rp, b));
+            self.chaser_radii(ra, b, &mut near);
+            for i in 0..2 {
+                push(&near.get(i));
             }
             for i in b * n_off..(b + 1) * n_off {
                 push(&self.soa.get(i));
