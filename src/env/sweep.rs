@@ -102,6 +102,32 @@ pub(crate) struct TargetTerms {
 }
 
 impl TargetTerms {
+    /// The target-side statics of phasing radius `rp` (the one formula for them). Valid when it
+    /// drifts (|r_p − r_t| ≥ the minimum offset) and, if `band`, lies in the altitude band.
+    #[inline(always)]
+    pub(crate) fn radius(&self, rp: f64, band: bool) -> OffsetStatic {
+        let rt = self.r_t;
+        let in_band = (rp >= self.band_lo_km - 1e-9) & (rp <= self.band_hi_km + 1e-9);
+        let vp = (self.mu / rp).sqrt();
+        let np = vp / rp;
+        let a = 0.5 * (rp + rt);
+        let tof = PI * (a * a * a / self.mu).sqrt();
+        let sum = rp + rt;
+        OffsetStatic {
+            r_p: rp,
+            valid: ((rp - rt).abs() >= self.min_drift_offset_km) & (in_band | !band),
+            below: rp < rt,
+            t2: tof,
+            dvh2: (vp * ((2.0 * rt / sum).sqrt() - 1.0)).abs()
+                + (self.v_t * (1.0 - (2.0 * rp / sum).sqrt())).abs(),
+            v_p: vp,
+            inv_np: 1.0 / np,
+            inv_rho: 1.0 / (np - self.n_t).abs(),
+            sqrt_2rp: (2.0 * rp).sqrt(),
+            k_part: self.stand_off_km / rt - self.u0_t - self.n_t * tof + PI,
+        }
+    }
+
     pub(crate) fn new(p: &Physics, t: &ObjectStatic) -> Self {
         TargetTerms {
             mu: p.mu,
@@ -122,7 +148,7 @@ impl TargetTerms {
 /// (|r_p − r_t| ≥ the minimum offset) and, if `band`, lies in the altitude band (the fixed
 /// offsets; the co-elliptic and direct radii have no band test).
 #[inline(always)]
-fn fill_radii_body(
+pub(crate) fn fill_radii_body(
     t: &TargetTerms,
     r0: f64,
     offsets: &[f64],
@@ -144,29 +170,18 @@ fn fill_radii_body(
     );
     let (inv_np, inv_rho) = (&mut out.inv_np[r.clone()], &mut out.inv_rho[r.clone()]);
     let (sqrt_2rp, k_part) = (&mut out.sqrt_2rp[r.clone()], &mut out.k_part[r]);
-    let k0 = t.stand_off_km / t.r_t - t.u0_t;
     for i in 0..n {
-        let rt = t.r_t;
-        let rp = r0 + offsets[i];
-        let in_band = (rp >= t.band_lo_km - 1e-9) & (rp <= t.band_hi_km + 1e-9);
-        let ok = ((rp - rt).abs() >= t.min_drift_offset_km) & (in_band | !band);
-        let vp = (t.mu / rp).sqrt();
-        let np = vp / rp;
-        let a = 0.5 * (rp + rt);
-        let tof = PI * (a * a * a / t.mu).sqrt();
-        let sum = rp + rt;
-        let dvh = (vp * ((2.0 * rt / sum).sqrt() - 1.0)).abs()
-            + (t.v_t * (1.0 - (2.0 * rp / sum).sqrt())).abs();
-        r_p[i] = rp;
-        valid[i] = if ok { 1.0 } else { 0.0 };
-        below[i] = if rp < rt { 1.0 } else { 0.0 };
-        t2[i] = tof;
-        dvh2[i] = dvh;
-        v_p[i] = vp;
-        inv_np[i] = 1.0 / np;
-        inv_rho[i] = 1.0 / (np - t.n_t).abs();
-        sqrt_2rp[i] = (2.0 * rp).sqrt();
-        k_part[i] = k0 - t.n_t * tof + PI;
+        let e = t.radius(r0 + offsets[i], band);
+        r_p[i] = e.r_p;
+        valid[i] = if e.valid { 1.0 } else { 0.0 };
+        below[i] = if e.below { 1.0 } else { 0.0 };
+        t2[i] = e.t2;
+        dvh2[i] = e.dvh2;
+        v_p[i] = e.v_p;
+        inv_np[i] = e.inv_np;
+        inv_rho[i] = e.inv_rho;
+        sqrt_2rp[i] = e.sqrt_2rp;
+        k_part[i] = e.k_part;
     }
 }
 

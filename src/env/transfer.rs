@@ -20,7 +20,7 @@
 use std::sync::{Arc, OnceLock};
 
 use crate::env::config::Physics;
-use crate::env::sweep::{OffsetSoa, PairStatics, TargetTerms, fill_radii};
+use crate::env::sweep::{OffsetSoa, PairStatics, TargetTerms, fill_radii, fill_radii_body};
 use crate::orbit::{self, CircularOrbit, NodeAngles, NodeGeometry, PlaneFrame, TWO_PI};
 
 const PI: f64 = std::f64::consts::PI;
@@ -490,7 +490,7 @@ impl FieldTables {
         let rt = tb.orbit.r_km;
         out.resize(2);
         let radii = [ra + p.coe_fraction * (rt - ra), ra];
-        fill_radii(&TargetTerms::new(p, tb), 0.0, &radii, false, out, 0);
+        fill_radii_body(&TargetTerms::new(p, tb), 0.0, &radii, false, out, 0);
     }
 
     /// Phasing radius (km) and mode of option `option` from object `a` to target `b`, without
@@ -538,7 +538,6 @@ impl FieldTables {
         let n_off = p.offsets_km.len();
         let mut pairs = Vec::with_capacity(self.objects.len());
         let mut cands = Vec::with_capacity(self.objects.len() * c_n);
-        let mut near = OffsetSoa::zeroed(2);
         for (b, tb) in self.objects.iter().enumerate() {
             let geom = NodeAngles::between(&ca.frame, &tb.frame);
             let ps = PairStatics::new(p.mu, ca, tb, &geom);
@@ -562,9 +561,9 @@ impl FieldTables {
                 });
             };
             // the two chaser-dependent radii: co-elliptic fraction of the gap, and direct
-            self.chaser_radii(ra, b, &mut near);
-            for i in 0..2 {
-                push(&near.get(i));
+            let tt = TargetTerms::new(p, tb);
+            for rp in [ra + p.coe_fraction * (tb.orbit.r_km - ra), ra] {
+                push(&tt.radius(rp, false));
             }
             for i in b * n_off..(b + 1) * n_off {
                 push(&self.soa.get(i));
