@@ -174,10 +174,11 @@ impl VecEnv {
 
     /// Step every environment with its action, in parallel; finished episodes auto-reset.
     ///
-    /// The calling thread and `threads − 1` pool threads take environments one at a time from
-    /// a shared counter until none is left, so that the load balances and, on a 2-core
-    /// machine, one worker rather than two wakes up per step. Each environment is stepped by
-    /// exactly one thread, so results do not depend on the thread count.
+    /// The calling thread takes environments one at a time from the front of the batch and
+    /// `threads − 1` pool threads from the back, until they meet: the load balances, only one
+    /// worker has to wake per step on a 2-core machine, and an environment mostly stays on the
+    /// same core from step to step. Each environment is stepped by exactly one thread, so
+    /// results do not depend on the thread count.
     ///
     /// # Panics
     /// If `actions.len() != n_envs`.
@@ -217,23 +218,34 @@ impl VecEnv {
                 },
             )
             .collect();
-        let next = std::sync::atomic::AtomicUsize::new(0);
-        let drain = || {
-            loop {
-                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                if i >= n {
-                    break;
-                }
-                // each index is taken once, so the lock is never contended
+        // the untaken environments are front..back; the caller takes from the front, helpers
+        // from the back, so that each environment mostly stays on one core from step to step
+        let span = std::sync::Mutex::new((0usize, n));
+        let take = |front: bool| {
+            let mut g = span.lock().expect("vec env span");
+            if g.0 == g.1 {
+                return None;
+            }
+            Some(if front {
+                g.0 += 1;
+                g.0 - 1
+            } else {
+                g.1 -= 1;
+                g.1
+            })
+        };
+        let drain = |front: bool| {
+            while let Some(i) = take(front) {
+                // each index is taken once, so this lock is never contended
                 jobs[i].lock().expect("vec env job").run();
             }
         };
         let helpers = rayon::current_num_threads().clamp(1, n) - 1;
         rayon::in_place_scope(|s| {
             for _ in 0..helpers {
-                s.spawn(|_| drain());
+                s.spawn(|_| drain(false));
             }
-            drain();
+            drain(true);
         });
         let done: Vec<EpisodeStats> = jobs
             .into_iter()
