@@ -12,9 +12,10 @@
 
 use super::config::Physics;
 use super::transfer::{
-    DV_TOL, FieldTables, J_TIE_KM_S, LEG1_TOL_KM, ObjectStatic, OffsetStatic, T_TOL, Transfer,
+    DV_TOL, FieldTables, J_TIE_KM_S, LEG1_TOL_KM, ObjectStatic, OffsetStatic, Phase, T_TOL,
+    Transfer,
 };
-use crate::orbit::{self, NodeAngles, TWO_PI};
+use crate::orbit::{NodeAngles, TWO_PI};
 
 const PI: f64 = std::f64::consts::PI;
 const INV_TWO_PI: f64 = 1.0 / TWO_PI;
@@ -299,12 +300,7 @@ impl PairStatics {
 struct PairTerms {
     stat: PairStatics,
     kappa: f64,
-    coplanar: bool,
-    m0: f64,
-    m1: f64,
-    w: f64,
-    phi_a: f64,
-    phi_b: f64,
+    phase: Phase,
 }
 
 /// Per-option results in option index order (mode A's C candidates, then mode B's): J (+∞
@@ -342,6 +338,11 @@ fn wrap(x: f64) -> f64 {
 
 /// The candidates' J, Δv, Δt and validity, written to `out[base..]`; the formulas and their
 /// order are those of `build_row` and `Phase`.
+///
+/// The ten columns are separate slice arguments on purpose: slice parameters tell the compiler
+/// they do not alias `out`, which the vectorised loop relies on. Passing them as one struct of
+/// slices, or as `&OffsetSoa` plus a range, made the sweep step 16 → 19.5–21 µs
+/// (`cargo bench --bench env -- "cold: sweep"`, interleaved).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn lanes_body(
@@ -370,6 +371,7 @@ fn lanes_body(
     let (ja, jb) = (&mut ja[base..base + n], &mut jb[base..base + n]);
     let (dva, dvb) = (&mut dva[base..base + n], &mut dvb[base..base + n]);
     let (dta, dtb) = (&mut dta[base..base + n], &mut dtb[base..base + n]);
+    let ph = p.phase;
     for i in 0..n {
         let CandTerms {
             leg1,
@@ -381,15 +383,15 @@ fn lanes_body(
             .stat
             .candidate(r_p[i], sqrt_2rp[i], v_p[i], t2[i], dvh2[i], k_part[i]);
         let bl = below[i] > 0.5;
-        let xa = k - p.phi_a;
+        let xa = k - ph.phi_a;
         let tau_a = wrap(if bl { -xa } else { xa }) * inv_rho[i];
-        let xb = k - p.phi_b;
+        let xb = k - ph.phi_b;
         let tau_b = wrap(if bl { -xb } else { xb }) * inv_rho[i];
-        let m = if leg1 { p.m1 } else { p.m0 };
+        let m = if leg1 { ph.m1 } else { ph.m0 };
         let ok = valid[i] > 0.5;
         let d_a = tau_a + fixed_t;
-        let d_b = p.w + tau_b + fixed_t;
-        let ok_a = ok & (p.coplanar | (m * inv_np[i] <= tau_a));
+        let d_b = ph.w + tau_b + fixed_t;
+        let ok_a = ok & (ph.coplanar | (m * inv_np[i] <= tau_a));
         ja[i] = if ok_a {
             dv_a + p.kappa * d_a
         } else {
@@ -565,27 +567,10 @@ impl FieldTables {
             };
             let t_lim = t_rem + T_TOL - extra;
             let geom = NodeAngles::between(&ca.frame, &tb.frame);
-            let nt = tb.n;
-            let dn = nt - ca.n;
-            let (m0, m1, w) = if geom.coplanar {
-                (0.0, 0.0, 0.0)
-            } else {
-                let m0 = orbit::wrap_fast(geom.u_node_chaser_rad - u_a, PI, 1.0 / PI);
-                (
-                    m0,
-                    orbit::wrap_fast(geom.u_node_chaser_rad - (u_a + PI), PI, 1.0 / PI),
-                    m0 / ca.n,
-                )
-            };
             let terms = PairTerms {
                 stat: PairStatics::new(mu, ca, tb, &geom),
                 kappa: p.kappa,
-                coplanar: geom.coplanar,
-                m0,
-                m1,
-                w,
-                phi_a: dn * t_s,
-                phi_b: dn * (t_s + w),
+                phase: Phase::new(&geom, tb.n - ca.n, ca.n, u_a, t_s),
             };
             // the two chaser-dependent radii, then the fixed offsets
             self.chaser_radii(ra, b, near);

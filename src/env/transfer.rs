@@ -331,21 +331,46 @@ pub(crate) struct OffsetStatic {
 }
 
 /// Time-dependent terms of one (chaser object, target) pair at one time.
-struct Phase {
-    coplanar: bool,
+#[derive(Clone, Copy)]
+pub(crate) struct Phase {
+    pub coplanar: bool,
     /// Chaser angle to the next node from the current orbit, rad.
-    m0: f64,
+    pub m0: f64,
     /// The same after a Hohmann half-ellipse (π further), rad.
-    m1: f64,
+    pub m1: f64,
     /// Mode-B wait for the node, s.
-    w: f64,
+    pub w: f64,
     /// (n_t − n_c)·t.
-    phi_a: f64,
+    pub phi_a: f64,
     /// (n_t − n_c)·(t + w).
-    phi_b: f64,
+    pub phi_b: f64,
 }
 
 impl Phase {
+    /// The terms at time `t_s` of a pair with node angles `g` and `dn` = n_t − n_c, for a
+    /// chaser of mean motion `n_c` at argument of latitude `u_a`.
+    #[inline]
+    pub(crate) fn new(g: &NodeAngles, dn: f64, n_c: f64, u_a: f64, t_s: f64) -> Self {
+        let (m0, m1, w) = if g.coplanar {
+            (0.0, 0.0, 0.0)
+        } else {
+            let m0 = orbit::wrap_fast(g.u_node_chaser_rad - u_a, PI, 1.0 / PI);
+            (
+                m0,
+                orbit::wrap_fast(g.u_node_chaser_rad - (u_a + PI), PI, 1.0 / PI),
+                m0 / n_c,
+            )
+        };
+        Phase {
+            coplanar: g.coplanar,
+            m0,
+            m1,
+            w,
+            phi_a: dn * t_s,
+            phi_b: dn * (t_s + w),
+        }
+    }
+
     #[inline]
     fn tau(s: &CandStatic, phi: f64) -> f64 {
         let x = s.k - phi;
@@ -662,26 +687,8 @@ impl Row {
     fn phase(&self, tables: &FieldTables, b: usize, t_s: f64) -> Phase {
         let ca = &tables.objects[self.from];
         let pair = &self.pairs[b];
-        let g = &pair.geom;
         let u_a = ca.orbit.u0_rad + ca.n * t_s;
-        let (m0, m1, w) = if g.coplanar {
-            (0.0, 0.0, 0.0)
-        } else {
-            let m0 = orbit::wrap_fast(g.u_node_chaser_rad - u_a, PI, 1.0 / PI);
-            (
-                m0,
-                orbit::wrap_fast(g.u_node_chaser_rad - (u_a + PI), PI, 1.0 / PI),
-                m0 / ca.n,
-            )
-        };
-        Phase {
-            coplanar: g.coplanar,
-            m0,
-            m1,
-            w,
-            phi_a: pair.dn * t_s,
-            phi_b: pair.dn * (t_s + w),
-        }
+        Phase::new(&pair.geom, pair.dn, ca.n, u_a, t_s)
     }
 
     /// Phasing radius (km) and mode of option `option` to target `b`.
