@@ -9,7 +9,8 @@ use adr::baselines::{Greedy, Rollout, Score};
 use adr::env::{AdrEnv, DebrisField, EnvConfig, VecEnv};
 use adr::mcts::{Mcts, MctsConfig};
 use adr::planner::{Planner, run_episode, valid_actions};
-use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use criterion::measurement::WallTime;
+use criterion::{BenchmarkGroup, Criterion, Throughput, criterion_group, criterion_main};
 use rand::{Rng, SeedableRng};
 
 fn env_step(c: &mut Criterion) {
@@ -21,55 +22,39 @@ fn env_step(c: &mut Criterion) {
     base.set_eager_transfers(true);
     let a0 = valid_actions(base.action_masks()).next().unwrap();
     let mut obs = vec![0f32; base.obs_size()];
-    let cached = base.clone();
-    let mut warm = cached.clone();
+    // one step from a fresh copy of `setup()`'s state, then the observation
+    let mut step_obs =
+        |g: &mut BenchmarkGroup<'_, WallTime>, name: &str, setup: &dyn Fn() -> AdrEnv| {
+            g.bench_function(name, |b| {
+                b.iter_batched(
+                    setup,
+                    |mut e| {
+                        let s = e.step(a0);
+                        e.write_observation(&mut obs);
+                        black_box((s, e.action_masks()[0]));
+                    },
+                    criterion::BatchSize::SmallInput,
+                )
+            });
+        };
+    // a clone (sharing the field tables) builds the row of a0's object
+    let mut warm = base.clone();
     warm.set_eager_transfers(false);
     warm.step(a0);
     let _ = warm.transfers();
-    g.bench_function("step+mask+obs (row cached)", |b| {
-        b.iter_batched(
-            || cached.clone(),
-            |mut e| {
-                let s = e.step(a0);
-                e.write_observation(&mut obs);
-                black_box((s, e.action_masks()[0]));
-            },
-            criterion::BatchSize::SmallInput,
-        )
-    });
-    // the same onto an object no clone has visited: the fused sweep (what training does)
+    step_obs(&mut g, "step+mask+obs (row cached)", &|| base.clone());
+    // onto an object no clone has visited: the fused sweep (what training does), and a search
+    // env (lazy: mask by early exit) building the row, then reading the whole table
     let field = DebrisField::from_seed(9, &cfg);
-    g.bench_function("step+mask+obs (row cold: sweep)", |b| {
-        b.iter_batched(
-            || {
-                let mut e = AdrEnv::new(cfg.clone(), 0).unwrap();
-                e.set_eager_transfers(true);
-                e.reset_with(&field, cfg.mission());
-                e
-            },
-            |mut e| {
-                let s = e.step(a0);
-                e.write_observation(&mut obs);
-                black_box(s);
-            },
-            criterion::BatchSize::SmallInput,
-        )
-    });
-    // a search env (lazy: mask by early exit) building the row, then reading the whole table
-    g.bench_function("step+mask+obs (search env, row cold)", |b| {
-        b.iter_batched(
-            || {
-                let mut e = AdrEnv::new(cfg.clone(), 0).unwrap();
-                e.reset_with(&field, cfg.mission());
-                e
-            },
-            |mut e| {
-                let s = e.step(a0);
-                e.write_observation(&mut obs);
-                black_box(s);
-            },
-            criterion::BatchSize::SmallInput,
-        )
+    let fresh = |eager: bool| {
+        let mut e = AdrEnv::new(cfg.clone(), 0).unwrap();
+        e.set_eager_transfers(eager);
+        e.reset_with(&field, cfg.mission());
+        e
+    };
+    step_obs(&mut g, "step+mask+obs (row cold: sweep)", &|| fresh(true));
+    step_obs(&mut g, "step+mask+obs (search env, row cold)", &|| {
+        fresh(false)
     });
     let mut e = AdrEnv::new(cfg.clone(), 2).unwrap();
     g.bench_function("reset (new field)", |b| b.iter(|| e.reset()));
