@@ -19,6 +19,8 @@ use crate::orbit::{NodeAngles, TWO_PI};
 
 const PI: f64 = std::f64::consts::PI;
 const INV_TWO_PI: f64 = 1.0 / TWO_PI;
+/// f64 lanes of an AVX2 vector.
+const LANES: usize = 4;
 
 /// Structure-of-arrays copy of the per-(target, fixed offset) statics, target-major.
 /// Flags are 0.0 / 1.0 so that the candidate loop stays branch-free.
@@ -37,6 +39,12 @@ pub(crate) struct OffsetSoa {
 }
 
 impl OffsetSoa {
+    /// Entries per target of a table of `n_off` fixed offsets: `n_off` rounded up to whole
+    /// AVX2 vectors (the rest are invalid: all zero).
+    pub(crate) fn stride(n_off: usize) -> usize {
+        n_off.next_multiple_of(LANES)
+    }
+
     /// `n` entries, to be filled with [`set`](Self::set).
     pub(crate) fn zeroed(n: usize) -> Self {
         let v = || vec![0.0; n];
@@ -303,10 +311,16 @@ struct PairTerms {
     phase: Phase,
 }
 
-/// Per-option results in option index order (mode A's C candidates, then mode B's): J (+∞
-/// for an option that does not exist), Δv and Δt.
+/// Per-slot results: J (+∞ for an option that does not exist), Δv and Δt. Mode A's block of
+/// `stride` slots, then mode B's; in a block, slots 0 and 1 hold the chaser-dependent
+/// candidates and slots 2.. the fixed offsets, padded to whole vectors with +∞ (never
+/// chosen). Slot order is option order, so the tie rule can run over slots.
 #[derive(Default)]
 struct Lanes {
+    /// Candidates per mode (options are numbered `mode · c_n + candidate`).
+    c_n: usize,
+    /// Slots per mode.
+    stride: usize,
     j: Vec<f64>,
     dv: Vec<f64>,
     dt: Vec<f64>,
@@ -315,10 +329,22 @@ struct Lanes {
 }
 
 impl Lanes {
+    /// Slots for `c_n` candidates (2 chaser-dependent, `c_n − 2` fixed offsets) per mode.
     fn resize(&mut self, c_n: usize) {
-        for v in [&mut self.j, &mut self.dv, &mut self.dt] {
-            v.resize(2 * c_n, 0.0);
+        if self.c_n == c_n && !self.j.is_empty() {
+            return;
         }
+        self.c_n = c_n;
+        self.stride = (2 + OffsetSoa::stride(c_n - 2)).next_multiple_of(LANES);
+        for v in [&mut self.j, &mut self.dv, &mut self.dt, &mut self.jf] {
+            v.clear();
+            v.resize(2 * self.stride, f64::INFINITY);
+        }
+    }
+
+    /// The option number of slot `s`.
+    fn option(&self, s: usize) -> usize {
+        (s / self.stride) * self.c_n + s % self.stride
     }
 }
 
@@ -364,10 +390,10 @@ fn lanes_body(
     let (valid, below, t2, dvh2) = (&valid[..n], &below[..n], &t2[..n], &dvh2[..n]);
     let (v_p, inv_np, inv_rho) = (&v_p[..n], &inv_np[..n], &inv_rho[..n]);
     let (sqrt_2rp, k_part) = (&sqrt_2rp[..n], &k_part[..n]);
-    let c_n = out.j.len() / 2;
-    let (ja, jb) = out.j.split_at_mut(c_n);
-    let (dva, dvb) = out.dv.split_at_mut(c_n);
-    let (dta, dtb) = out.dt.split_at_mut(c_n);
+    let st = out.stride;
+    let (ja, jb) = out.j.split_at_mut(st);
+    let (dva, dvb) = out.dv.split_at_mut(st);
+    let (dta, dtb) = out.dt.split_at_mut(st);
     let (ja, jb) = (&mut ja[base..base + n], &mut jb[base..base + n]);
     let (dva, dvb) = (&mut dva[base..base + n], &mut dvb[base..base + n]);
     let (dta, dtb) = (&mut dta[base..base + n], &mut dtb[base..base + n]);
@@ -464,18 +490,33 @@ fn fill_lanes(
 }
 
 /// The choice of [`Row::evaluate`](super::transfer::Row::evaluate) over the options in `l`:
-/// (whether a feasible option exists, index of the chosen option or `usize::MAX` if none).
+/// (whether a feasible option exists, slot of the chosen option or `usize::MAX` if none).
 ///
 /// The rule is sequential: in index order an option replaces the best when its J is lower by
 /// more than the tie tolerance. Its result always lies within the tolerance of the minimum J
 /// (after the minimiser is seen the best is at most min + tol, and it only decreases), so when
 /// the minimiser is the only option within min + tol it is the answer. That is found with
-/// two branch-free passes (minimum, then count); only true near-ties (direct in modes A and B,
-/// say) take the sequential scan.
+/// branch-free passes (minimum, then count), vectorised; only true near-ties (direct in modes
+/// A and B, say) take the sequential scan.
 #[inline]
 fn choose(l: &mut Lanes, dv_lim: f64, t_lim: f64) -> (bool, usize) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        return unsafe { choose_avx2(l, dv_lim, t_lim) };
+    }
+    choose_body(l, dv_lim, t_lim)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn choose_avx2(l: &mut Lanes, dv_lim: f64, t_lim: f64) -> (bool, usize) {
+    choose_body(l, dv_lim, t_lim)
+}
+
+#[inline(always)]
+fn choose_body(l: &mut Lanes, dv_lim: f64, t_lim: f64) -> (bool, usize) {
     let n = l.j.len();
-    l.jf.resize(n, 0.0);
     let (j, dv, dt, jf) = (&l.j[..n], &l.dv[..n], &l.dt[..n], &mut l.jf[..n]);
     for i in 0..n {
         jf[i] = if (dv[i] <= dv_lim) & (dt[i] <= t_lim) {
@@ -491,24 +532,53 @@ fn choose(l: &mut Lanes, dv_lim: f64, t_lim: f64) -> (bool, usize) {
     (false, pick(j))
 }
 
-/// Index of the option the sequential tie rule chooses among `v` (`usize::MAX` if all are +∞).
-#[inline]
-fn pick(v: &[f64]) -> usize {
-    let m = v
+/// The least of `v` ignoring NaN (+∞ if none), in four independent lanes so that it
+/// vectorises; the minimum does not depend on the order.
+#[inline(always)]
+fn min_of(v: &[f64]) -> f64 {
+    let mut m = [f64::INFINITY; 4];
+    let mut chunks = v.chunks_exact(4);
+    for c in &mut chunks {
+        for k in 0..4 {
+            m[k] = if c[k] < m[k] { c[k] } else { m[k] };
+        }
+    }
+    for (k, &x) in chunks.remainder().iter().enumerate() {
+        m[k] = if x < m[k] { x } else { m[k] };
+    }
+    let a = if m[1] < m[0] { m[1] } else { m[0] };
+    let b = if m[3] < m[2] { m[3] } else { m[2] };
+    if b < a { b } else { a }
+}
+
+/// How many of `v` are at most `bar`, in four lanes (vectorises).
+#[inline(always)]
+fn count_le(v: &[f64], bar: f64) -> u64 {
+    let mut c4 = [0u64; 4];
+    let mut chunks = v.chunks_exact(4);
+    for c in &mut chunks {
+        for k in 0..4 {
+            c4[k] += u64::from(c[k] <= bar);
+        }
+    }
+    let rest: u64 = chunks
+        .remainder()
         .iter()
-        .fold(f64::INFINITY, |m, &x| if x < m { x } else { m });
+        .map(|&x| u64::from(x <= bar))
+        .sum();
+    c4.iter().sum::<u64>() + rest
+}
+
+/// Index of the option the sequential tie rule chooses among `v` (`usize::MAX` if all are +∞).
+#[inline(always)]
+fn pick(v: &[f64]) -> usize {
+    let m = min_of(v);
     if m == f64::INFINITY {
         return usize::MAX;
     }
     let bar = m + J_TIE_KM_S;
-    let (mut count, mut at) = (0u32, 0usize);
-    for (i, &x) in v.iter().enumerate() {
-        let hit = x <= bar;
-        count += u32::from(hit);
-        at = if hit { i } else { at };
-    }
-    if count == 1 {
-        return at;
+    if count_le(v, bar) == 1 {
+        return v.iter().position(|&x| x <= bar).unwrap_or(usize::MAX);
     }
     let (mut best, mut at) = (f64::INFINITY, usize::MAX);
     for (i, &x) in v.iter().enumerate() {
@@ -547,7 +617,7 @@ impl FieldTables {
         let ca = &self.objects[a];
         let ra = ca.orbit.r_km;
         let c_n = p.n_candidates();
-        let n_off = p.offsets_km.len();
+        let stride = OffsetSoa::stride(p.offsets_km.len());
         let n_obj = self.objects.len();
         let u_a = ca.orbit.u0_rad + ca.n * t_s;
         let dv_lim = dv_rem + DV_TOL;
@@ -591,7 +661,7 @@ impl FieldTables {
                 0,
             );
             let s = &self.soa;
-            let r = b * n_off..(b + 1) * n_off;
+            let r = b * stride..(b + 1) * stride;
             fill_lanes(
                 &terms,
                 &s.r_p[r.clone()],
@@ -620,7 +690,7 @@ impl FieldTables {
                     dv_km_s: lanes.dv[i],
                     dt_s: lanes.dt[i],
                     feasible,
-                    option: i as u16,
+                    option: lanes.option(i) as u16,
                 }
             });
         }

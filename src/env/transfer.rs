@@ -459,7 +459,9 @@ pub struct FieldTables {
     pub phys: Arc<Physics>,
     /// N debris then the station.
     pub objects: Vec<ObjectStatic>,
-    /// Per target and fixed offset, as structure of arrays (target-major).
+    /// Per target and fixed offset, as structure of arrays (target-major), each target's
+    /// entries padded with invalid ones to [`OffsetSoa::stride`] so that the sweep's loop
+    /// over them runs in whole vectors.
     pub(crate) soa: OffsetSoa,
     rows: Vec<OnceLock<Row>>,
 }
@@ -484,8 +486,8 @@ impl FieldTables {
                 }
             })
             .collect();
-        let n_off = phys.offsets_km.len();
-        let mut soa = OffsetSoa::zeroed(objects.len() * n_off);
+        let stride = OffsetSoa::stride(phys.offsets_km.len());
+        let mut soa = OffsetSoa::zeroed(objects.len() * stride);
         for (k, t) in objects.iter().enumerate() {
             let terms = TargetTerms::new(&phys, t);
             fill_radii(
@@ -494,7 +496,7 @@ impl FieldTables {
                 &phys.offsets_km,
                 true,
                 &mut soa,
-                k * n_off,
+                k * stride,
             );
         }
         let rows = (0..objects.len()).map(|_| OnceLock::new()).collect();
@@ -530,7 +532,7 @@ impl FieldTables {
         let r_p = match o % c_n {
             0 => ra + p.coe_fraction * (rt - ra),
             1 => ra,
-            c => self.soa.r_p[b * p.offsets_km.len() + c - 2],
+            c => self.soa.r_p[b * OffsetSoa::stride(p.offsets_km.len()) + c - 2],
         };
         (r_p, mode)
     }
@@ -561,6 +563,7 @@ impl FieldTables {
         let ra = ca.orbit.r_km;
         let c_n = p.n_candidates();
         let n_off = p.offsets_km.len();
+        let stride = OffsetSoa::stride(n_off);
         let mut pairs = Vec::with_capacity(self.objects.len());
         let mut cands = Vec::with_capacity(self.objects.len() * c_n);
         for (b, tb) in self.objects.iter().enumerate() {
@@ -590,7 +593,7 @@ impl FieldTables {
             for rp in [ra + p.coe_fraction * (tb.orbit.r_km - ra), ra] {
                 push(&tt.radius(rp, false));
             }
-            for i in b * n_off..(b + 1) * n_off {
+            for i in b * stride..b * stride + n_off {
                 push(&self.soa.get(i));
             }
             pairs.push(PairStatic {
