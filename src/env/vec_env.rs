@@ -175,10 +175,10 @@ impl VecEnv {
     /// Step every environment with its action, in parallel; finished episodes auto-reset.
     ///
     /// The calling thread takes environments one at a time from the front of the batch and
-    /// `threads − 1` pool threads from the back, until they meet: the load balances, only one
-    /// worker has to wake per step on a 2-core machine, and an environment mostly stays on the
-    /// same core from step to step. Each environment is stepped by exactly one thread, so
-    /// results do not depend on the thread count.
+    /// the [`helper`](super::helper) threads (rayon's thread count less one, spinning between
+    /// steps) from the back, until they meet: the load balances, and an environment mostly
+    /// stays on the same core from step to step. Each environment is stepped by exactly one
+    /// thread, so results do not depend on the thread count.
     ///
     /// # Panics
     /// If `actions.len() != n_envs`.
@@ -240,13 +240,7 @@ impl VecEnv {
                 jobs[i].lock().expect("vec env job").run();
             }
         };
-        let helpers = rayon::current_num_threads().clamp(1, n) - 1;
-        rayon::in_place_scope(|s| {
-            for _ in 0..helpers {
-                s.spawn(|_| drain(false));
-            }
-            drain(true);
-        });
+        super::helper::run(&drain);
         let done: Vec<EpisodeStats> = jobs
             .into_iter()
             .filter_map(|j| j.into_inner().expect("vec env job").done)

@@ -1,0 +1,224 @@
+//! Helper threads that share one loop with the caller, for [`VecEnv::step`](super::VecEnv::step).
+//!
+//! A vectorized step lasts a few hundred microseconds and comes again a few microseconds
+//! later. Rayon's workers go to sleep after ~33 idle rounds, and waking one on this kind of
+//! (virtual) machine took 19–30 µs of every ~230 µs step. These helpers instead spin for
+//! [`SPIN`] after each round before they park, so back-to-back steps start on all cores at
+//! once; a helper that did park is woken as usual.
+//!
+//! [`run`] is the only entry: it runs `task` on the calling thread and on every helper, and
+//! returns when all have finished. The process has one set of helpers (as many as rayon's
+//! thread count, less the caller); a call that finds them busy (another thread stepping its
+//! own vectorized env, or a nested call) runs `task` on the caller alone, which gives the same
+//! results because the task divides its work dynamically.
+
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Mutex, OnceLock};
+use std::thread::Thread;
+use std::time::{Duration, Instant};
+
+/// How long an idle helper spins before it parks.
+pub const SPIN: Duration = Duration::from_micros(200);
+
+/// The task of one round, its lifetime erased. It is only dereferenced between the round's
+/// start and the moment its helper decrements `remaining`, and [`run`] does not return (nor
+/// unwind) before `remaining` is zero, so the borrow outlives every use.
+#[derive(Clone, Copy)]
+struct TaskPtr(*const (dyn Fn(bool) + Sync));
+
+// SAFETY: the pointee is `Sync` and outlives its use (see `TaskPtr`).
+unsafe impl Send for TaskPtr {}
+
+struct Helper {
+    thread: Thread,
+    sleeping: AtomicBool,
+}
+
+struct Pool {
+    /// Taken by the caller of a round.
+    busy: AtomicBool,
+    /// Rounds started.
+    epoch: AtomicU64,
+    task: Mutex<Option<TaskPtr>>,
+    /// Helpers that have not finished the current round.
+    remaining: AtomicUsize,
+    /// A helper's task panicked this round.
+    panicked: AtomicBool,
+    helpers: OnceLock<Vec<Helper>>,
+}
+
+fn pool() -> &'static Pool {
+    static POOL: OnceLock<&'static Pool> = OnceLock::new();
+    POOL.get_or_init(|| {
+        let pool: &'static Pool = Box::leak(Box::new(Pool {
+            busy: AtomicBool::new(false),
+            epoch: AtomicU64::new(0),
+            task: Mutex::new(None),
+            remaining: AtomicUsize::new(0),
+            panicked: AtomicBool::new(false),
+            helpers: OnceLock::new(),
+        }));
+        let n = rayon::current_num_threads().saturating_sub(1);
+        let helpers = (0..n)
+            .filter_map(|i| {
+                std::thread::Builder::new()
+                    .name(format!("adr-vec-env-{i}"))
+                    .spawn(move || helper_loop(pool, i))
+                    .ok()
+                    .map(|h| Helper {
+                        thread: h.thread().clone(),
+                        sleeping: AtomicBool::new(false),
+                    })
+            })
+            .collect();
+        let _ = pool.helpers.set(helpers);
+        pool
+    })
+}
+
+fn helper_loop(pool: &'static Pool, i: usize) {
+    let helpers = loop {
+        if let Some(h) = pool.helpers.get() {
+            break h;
+        }
+        std::thread::yield_now();
+    };
+    let me = &helpers[i];
+    // helpers are created before the first round, whenever this thread gets to run
+    let mut seen = 0;
+    loop {
+        // spin, then park, until a new round starts
+        let idle = Instant::now();
+        let mut spins = 0u32;
+        while pool.epoch.load(Ordering::Acquire) == seen {
+            std::hint::spin_loop();
+            spins = spins.wrapping_add(1);
+            if spins.is_multiple_of(64) && idle.elapsed() >= SPIN {
+                me.sleeping.store(true, Ordering::SeqCst);
+                while pool.epoch.load(Ordering::SeqCst) == seen {
+                    std::thread::park();
+                }
+                me.sleeping.store(false, Ordering::SeqCst);
+            }
+        }
+        seen = pool.epoch.load(Ordering::Acquire);
+        let task = pool.task.lock().map(|t| *t).unwrap_or(None);
+        if let Some(TaskPtr(f)) = task {
+            // SAFETY: see `TaskPtr`: the caller waits for `remaining` to reach zero.
+            let f = unsafe { &*f };
+            if catch_unwind(AssertUnwindSafe(|| f(false))).is_err() {
+                pool.panicked.store(true, Ordering::Release);
+            }
+        }
+        pool.remaining.fetch_sub(1, Ordering::AcqRel);
+    }
+}
+
+/// Ends a round: waits (even while unwinding) until every helper has finished it, then
+/// frees the helpers.
+struct RoundGuard(&'static Pool);
+
+impl RoundGuard {
+    fn wait(&self) {
+        while self.0.remaining.load(Ordering::Acquire) != 0 {
+            std::hint::spin_loop();
+        }
+    }
+}
+
+impl Drop for RoundGuard {
+    fn drop(&mut self) {
+        self.wait();
+        *self.0.task.lock().unwrap_or_else(|e| e.into_inner()) = None;
+        self.0.busy.store(false, Ordering::Release);
+    }
+}
+
+/// Run `task(true)` on the calling thread and `task(false)` on every idle helper, and return
+/// when all calls have returned. With no helpers, or when they are busy, only `task(true)`
+/// runs, so `task` must be able to do all the work alone (take work items until none are
+/// left).
+///
+/// # Panics
+/// If a helper's call panicked (after every call has returned).
+pub fn run(task: &(dyn Fn(bool) + Sync)) {
+    let pool = pool();
+    let helpers = pool.helpers.get().map_or(&[][..], Vec::as_slice);
+    if helpers.is_empty()
+        || pool
+            .busy
+            .compare_exchange(false, true, Ordering::Acquire, Ordering::Relaxed)
+            .is_err()
+    {
+        task(true);
+        return;
+    }
+    // SAFETY (lifetime erasure): `RoundGuard` waits for every helper before this returns.
+    let ptr: *const (dyn Fn(bool) + Sync) = task;
+    let ptr: *const (dyn Fn(bool) + Sync + 'static) = unsafe { std::mem::transmute(ptr) };
+    *pool.task.lock().unwrap_or_else(|e| e.into_inner()) = Some(TaskPtr(ptr));
+    pool.panicked.store(false, Ordering::Relaxed);
+    pool.remaining.store(helpers.len(), Ordering::Release);
+    let guard = RoundGuard(pool);
+    pool.epoch.fetch_add(1, Ordering::SeqCst);
+    for h in helpers {
+        if h.sleeping.swap(false, Ordering::SeqCst) {
+            h.thread.unpark();
+        }
+    }
+    task(true);
+    guard.wait();
+    let panicked = pool.panicked.load(Ordering::Acquire);
+    drop(guard);
+    assert!(!panicked, "a vec env helper thread panicked");
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    /// Every item is taken exactly once, whoever takes it, round after round (also after
+    /// the helpers have parked).
+    #[test]
+    fn every_item_once_per_round() {
+        for round in 0..200 {
+            let next = AtomicUsize::new(0);
+            let hits: Vec<AtomicUsize> = (0..64).map(|_| AtomicUsize::new(0)).collect();
+            super::run(&|_| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    if i >= hits.len() {
+                        break;
+                    }
+                    hits[i].fetch_add(1, Ordering::Relaxed);
+                }
+            });
+            assert!(hits.iter().all(|h| h.load(Ordering::Relaxed) == 1));
+            if round % 50 == 49 {
+                std::thread::sleep(2 * super::SPIN);
+            }
+        }
+    }
+
+    /// Concurrent callers fall back to running alone, and still do all the work.
+    #[test]
+    fn concurrent_callers() {
+        std::thread::scope(|s| {
+            for _ in 0..4 {
+                s.spawn(|| {
+                    for _ in 0..100 {
+                        let n = AtomicUsize::new(0);
+                        let next = AtomicUsize::new(0);
+                        super::run(&|_| {
+                            while next.fetch_add(1, Ordering::Relaxed) < 32 {
+                                n.fetch_add(1, Ordering::Relaxed);
+                            }
+                        });
+                        assert_eq!(n.load(Ordering::Relaxed), 32);
+                    }
+                });
+            }
+        });
+    }
+}
