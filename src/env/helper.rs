@@ -3,8 +3,8 @@
 //! A vectorized step lasts a few hundred microseconds and comes again a few microseconds
 //! later. Rayon's workers go to sleep after ~33 idle rounds, and waking one on this kind of
 //! (virtual) machine took 19–30 µs of every ~230 µs step. These helpers instead spin for
-//! [`SPIN`] after each round before they park, so back-to-back steps start on all cores at
-//! once; a helper that did park is woken as usual.
+//! [`SPIN`] after each round before they park (`ADR_HELPER_SPIN_US` changes it), so
+//! back-to-back steps start on all cores at once; a helper that did park is woken as usual.
 //!
 //! [`run`] is the only entry: it runs `task` on the calling thread and on every helper, and
 //! returns when all have finished. The process has one set of helpers (as many as rayon's
@@ -18,8 +18,16 @@ use std::sync::{Mutex, OnceLock};
 use std::thread::Thread;
 use std::time::{Duration, Instant};
 
-/// How long an idle helper spins before it parks.
+/// How long an idle helper spins before it parks, unless the environment variable
+/// `ADR_HELPER_SPIN_US` (read once, microseconds) says otherwise; 0 parks at once.
 pub const SPIN: Duration = Duration::from_micros(200);
+
+fn spin_time() -> Duration {
+    std::env::var("ADR_HELPER_SPIN_US")
+        .ok()
+        .and_then(|v| v.trim().parse().ok())
+        .map_or(SPIN, Duration::from_micros)
+}
 
 /// The task of one round, its lifetime erased. It is only dereferenced between the round's
 /// start and the moment its helper decrements `remaining`, and [`run`] does not return (nor
@@ -85,6 +93,7 @@ fn helper_loop(pool: &'static Pool, i: usize) {
         std::thread::yield_now();
     };
     let me = &helpers[i];
+    let spin = spin_time();
     // helpers are created before the first round, whenever this thread gets to run
     let mut seen = 0;
     loop {
@@ -94,7 +103,7 @@ fn helper_loop(pool: &'static Pool, i: usize) {
         while pool.epoch.load(Ordering::Acquire) == seen {
             std::hint::spin_loop();
             spins = spins.wrapping_add(1);
-            if spins.is_multiple_of(64) && idle.elapsed() >= SPIN {
+            if spins.is_multiple_of(64) && idle.elapsed() >= spin {
                 me.sleeping.store(true, Ordering::SeqCst);
                 while pool.epoch.load(Ordering::SeqCst) == seen {
                     std::thread::park();

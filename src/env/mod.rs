@@ -25,7 +25,7 @@ pub use transfer::{FieldTables, PlaneMode, Transfer};
 pub use vec_env::{EpisodeStats, VecEnv, VecEnvSnapshot};
 
 use crate::error::Result;
-use crate::orbit::{DAY_S, DEG};
+use crate::orbit::{self, DAY_S, DEG};
 
 /// Global features at the start of the observation (spec §5.5, indices 0–8).
 pub const N_GLOBAL: usize = 9;
@@ -397,31 +397,41 @@ impl AdrEnv {
         let dv_den = self.dv_rem.max(1e-6);
         let t_den = t_rem.max(1.0);
         let transfers = self.transfers();
-        for (k, obj) in tables.objects.iter().enumerate() {
-            let row = &mut out[N_GLOBAL + N_CHASER + N_PER_OBJECT * k..][..N_PER_OBJECT];
-            if k < n && self.visited[k] {
-                row.fill(0.0);
-                row[0] = 1.0;
-                continue;
+        // the phase angle features of a block of objects at a time, in one vectorised call
+        const BLOCK: usize = 64;
+        let (mut arg, mut sin, mut cos) = ([0.0; BLOCK], [0.0; BLOCK], [0.0; BLOCK]);
+        for (k0, block) in tables.objects.chunks(BLOCK).enumerate() {
+            let m = block.len();
+            for (a, obj) in arg.iter_mut().zip(block) {
+                *a = obj.orbit.u0_rad + obj.n * self.t - u_c;
             }
-            let tr = &transfers[k];
-            let (su, cu) = (obj.orbit.u0_rad + obj.n * self.t - u_c).sin_cos();
-            let vals = [
-                f(if k < n { self.visited[k] } else { refuel_ok }),
-                f(self.mask[k]),
-                tr.dv_km_s.clamp(0.0, 5.0),
-                (tr.dt_s / DAY_S).clamp(0.0, 5.0),
-                (tr.dv_km_s / dv_den).clamp(0.0, 2.0),
-                (tr.dt_s / t_den).clamp(0.0, 2.0),
-                obj.lb_return.clamp(0.0, 5.0),
-                (obj.orbit.r_km - ch.orbit.r_km) / 100.0,
-                (obj.orbit.inc_rad - ch.orbit.inc_rad) / (4.0 * DEG),
-                (obj.orbit.raan_rad - ch.orbit.raan_rad) * obj.orbit.inc_rad.sin() / (4.0 * DEG),
-                su,
-                cu,
-            ];
-            for (o, v) in row.iter_mut().zip(vals) {
-                *o = v as f32;
+            orbit::sin_cos_batch(&arg[..m], &mut sin[..m], &mut cos[..m]);
+            for (i, obj) in block.iter().enumerate() {
+                let k = k0 * BLOCK + i;
+                let row = &mut out[N_GLOBAL + N_CHASER + N_PER_OBJECT * k..][..N_PER_OBJECT];
+                if k < n && self.visited[k] {
+                    row.fill(0.0);
+                    row[0] = 1.0;
+                    continue;
+                }
+                let tr = &transfers[k];
+                let vals = [
+                    f(if k < n { self.visited[k] } else { refuel_ok }),
+                    f(self.mask[k]),
+                    tr.dv_km_s.clamp(0.0, 5.0),
+                    (tr.dt_s / DAY_S).clamp(0.0, 5.0),
+                    (tr.dv_km_s / dv_den).clamp(0.0, 2.0),
+                    (tr.dt_s / t_den).clamp(0.0, 2.0),
+                    obj.lb_return.clamp(0.0, 5.0),
+                    (obj.orbit.r_km - ch.orbit.r_km) / 100.0,
+                    (obj.orbit.inc_rad - ch.orbit.inc_rad) / (4.0 * DEG),
+                    (obj.orbit.raan_rad - ch.orbit.raan_rad) * obj.sin_inc / (4.0 * DEG),
+                    sin[i],
+                    cos[i],
+                ];
+                for (o, v) in row.iter_mut().zip(vals) {
+                    *o = v as f32;
+                }
             }
         }
     }

@@ -236,6 +236,8 @@ pub(crate) struct PairStatics {
     sqrt_2ra: f64,
     /// π/sqrt(8μ): leg 1's Hohmann time π·sqrt(((ra + rp)/2)³/μ) is tof_coef·s·sqrt(s), s = ra + rp.
     tof_coef: f64,
+    /// The chaser's argument of latitude at t = 0.
+    u0_c: f64,
     /// 2 sin(θ/2).
     plane: f64,
     /// The chaser's part of k: its phase at t = 0 plus σ.
@@ -255,17 +257,33 @@ pub(crate) struct CandTerms {
 }
 
 impl PairStatics {
-    pub(crate) fn new(mu: f64, ca: &ObjectStatic, tb: &ObjectStatic, geom: &NodeAngles) -> Self {
+    /// The chaser's part, the same for every target (computed once per chaser); complete it
+    /// with [`to`](Self::to).
+    pub(crate) fn chaser(mu: f64, ca: &ObjectStatic) -> Self {
         PairStatics {
             ra: ca.orbit.r_km,
             va: ca.v,
             sqrt_2ra: (2.0 * ca.orbit.r_km).sqrt(),
             tof_coef: PI / (8.0 * mu).sqrt(),
+            u0_c: ca.orbit.u0_rad,
+            plane: 0.0,
+            k_chaser: 0.0,
+            nt: 0.0,
+            dv_term: 0.0,
+            t_term: 0.0,
+        }
+    }
+
+    /// The statics of the pair (this chaser, `tb`) with node angles `geom`.
+    #[inline(always)]
+    pub(crate) fn to(&self, tb: &ObjectStatic, geom: &NodeAngles) -> Self {
+        PairStatics {
             plane: 2.0 * geom.sin_half,
-            k_chaser: ca.orbit.u0_rad + geom.sigma_rad,
+            k_chaser: self.u0_c + geom.sigma_rad,
             nt: tb.n,
             dv_term: tb.dv_term,
             t_term: tb.t_term,
+            ..*self
         }
     }
 
@@ -309,12 +327,20 @@ struct PairTerms {
     stat: PairStatics,
     kappa: f64,
     phase: Phase,
+    /// The resources left (with their tolerances): an option fits when Δv ≤ `dv_lim` and
+    /// Δt ≤ `t_lim`.
+    dv_lim: f64,
+    t_lim: f64,
 }
 
 /// Per-slot results: J (+∞ for an option that does not exist), Δv and Δt. Mode A's block of
 /// `stride` slots, then mode B's; in a block, slots 0 and 1 hold the chaser-dependent
-/// candidates and slots 2.. the fixed offsets, padded to whole vectors with +∞ (never
-/// chosen). Slot order is option order, so the tie rule can run over slots.
+/// candidates and slots [`FIXED_AT`].. the fixed offsets; the slots between and after are
+/// +∞ (never chosen). Slot order is option order, so the tie rule can run over slots.
+///
+/// The fixed offsets start on a vector boundary so that [`choose`] reads each vector that
+/// `lanes_body` wrote as one load: a load that straddles two stores cannot be forwarded from
+/// them and stalls (that cost the choice about an eighth of its time).
 #[derive(Default)]
 struct Lanes {
     /// Candidates per mode (options are numbered `mode · c_n + candidate`).
@@ -324,7 +350,7 @@ struct Lanes {
     j: Vec<f64>,
     dv: Vec<f64>,
     dt: Vec<f64>,
-    /// J where the option fits the resources, else +∞.
+    /// J where the option fits the resources left, else +∞.
     jf: Vec<f64>,
 }
 
@@ -335,7 +361,7 @@ impl Lanes {
             return;
         }
         self.c_n = c_n;
-        self.stride = (2 + OffsetSoa::stride(c_n - 2)).next_multiple_of(LANES);
+        self.stride = FIXED_AT + OffsetSoa::stride(c_n - 2);
         for v in [&mut self.j, &mut self.dv, &mut self.dt, &mut self.jf] {
             v.clear();
             v.resize(2 * self.stride, f64::INFINITY);
@@ -344,9 +370,19 @@ impl Lanes {
 
     /// The option number of slot `s`.
     fn option(&self, s: usize) -> usize {
-        (s / self.stride) * self.c_n + s % self.stride
+        // (no integer division: that showed in the profile, at ~40 cycles per target)
+        let (first, c) = if s >= self.stride {
+            (self.c_n, s - self.stride)
+        } else {
+            (0, s)
+        };
+        first + if c < FIXED_AT { c } else { c - FIXED_AT + 2 }
     }
 }
+
+/// The slot of a block's first fixed-offset candidate (one vector after the two
+/// chaser-dependent ones).
+const FIXED_AT: usize = LANES;
 
 #[inline(always)]
 fn wrap(x: f64) -> f64 {
@@ -394,6 +430,8 @@ fn lanes_body(
     let (ja, jb) = out.j.split_at_mut(st);
     let (dva, dvb) = out.dv.split_at_mut(st);
     let (dta, dtb) = out.dt.split_at_mut(st);
+    let (jfa, jfb) = out.jf.split_at_mut(st);
+    let (jfa, jfb) = (&mut jfa[base..base + n], &mut jfb[base..base + n]);
     let (ja, jb) = (&mut ja[base..base + n], &mut jb[base..base + n]);
     let (dva, dvb) = (&mut dva[base..base + n], &mut dvb[base..base + n]);
     let (dta, dtb) = (&mut dta[base..base + n], &mut dtb[base..base + n]);
@@ -418,20 +456,21 @@ fn lanes_body(
         let d_a = tau_a + fixed_t;
         let d_b = ph.w + tau_b + fixed_t;
         let ok_a = ok & (ph.coplanar | (m * inv_np[i] <= tau_a));
-        ja[i] = if ok_a {
+        let j_a = if ok_a {
             dv_a + p.kappa * d_a
         } else {
             f64::INFINITY
         };
-        dva[i] = dv_a;
-        dta[i] = d_a;
-        jb[i] = if ok {
+        let j_b = if ok {
             dv_b + p.kappa * d_b
         } else {
             f64::INFINITY
         };
-        dvb[i] = dv_b;
-        dtb[i] = d_b;
+        let fits = |dv: f64, dt: f64| (dv <= p.dv_lim) & (dt <= p.t_lim);
+        (ja[i], dva[i], dta[i]) = (j_a, dv_a, d_a);
+        (jb[i], dvb[i], dtb[i]) = (j_b, dv_b, d_b);
+        jfa[i] = if fits(dv_a, d_a) { j_a } else { f64::INFINITY };
+        jfb[i] = if fits(dv_b, d_b) { j_b } else { f64::INFINITY };
     }
 }
 
@@ -499,37 +538,28 @@ fn fill_lanes(
 /// branch-free passes (minimum, then count), vectorised; only true near-ties (direct in modes
 /// A and B, say) take the sequential scan.
 #[inline]
-fn choose(l: &mut Lanes, dv_lim: f64, t_lim: f64) -> (bool, usize) {
+fn choose(l: &Lanes) -> (bool, usize) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2 (checked just above).
-        return unsafe { choose_avx2(l, dv_lim, t_lim) };
+        return unsafe { choose_avx2(l) };
     }
-    choose_body(l, dv_lim, t_lim)
+    choose_body(l)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn choose_avx2(l: &mut Lanes, dv_lim: f64, t_lim: f64) -> (bool, usize) {
-    choose_body(l, dv_lim, t_lim)
+unsafe fn choose_avx2(l: &Lanes) -> (bool, usize) {
+    choose_body(l)
 }
 
 #[inline(always)]
-fn choose_body(l: &mut Lanes, dv_lim: f64, t_lim: f64) -> (bool, usize) {
-    let n = l.j.len();
-    let (j, dv, dt, jf) = (&l.j[..n], &l.dv[..n], &l.dt[..n], &mut l.jf[..n]);
-    for i in 0..n {
-        jf[i] = if (dv[i] <= dv_lim) & (dt[i] <= t_lim) {
-            j[i]
-        } else {
-            f64::INFINITY
-        };
-    }
-    let feas = pick(jf);
+fn choose_body(l: &Lanes) -> (bool, usize) {
+    let feas = pick(&l.jf);
     if feas != usize::MAX {
         return (true, feas);
     }
-    (false, pick(j))
+    (false, pick(&l.j))
 }
 
 /// The least of `v` ignoring NaN (+∞ if none), in four independent lanes so that it
@@ -594,6 +624,7 @@ fn pick(v: &[f64]) -> usize {
 pub struct SweepScratch {
     lanes: Lanes,
     near: OffsetSoa,
+    angles: Vec<NodeAngles>,
 }
 
 impl FieldTables {
@@ -624,6 +655,9 @@ impl FieldTables {
         let lanes = &mut scratch.lanes;
         lanes.resize(c_n);
         let near = &mut scratch.near;
+        let chaser = PairStatics::chaser(mu, ca);
+        // the node angles to every target in one vectorised pass
+        NodeAngles::batch(&ca.frame, &self.frames, &mut scratch.angles);
         out.clear();
         for (b, tb) in self.objects.iter().enumerate() {
             if skip(b) {
@@ -636,11 +670,13 @@ impl FieldTables {
                 0.0
             };
             let t_lim = t_rem + T_TOL - extra;
-            let geom = NodeAngles::between(&ca.frame, &tb.frame);
+            let geom = scratch.angles[b];
             let terms = PairTerms {
-                stat: PairStatics::new(mu, ca, tb, &geom),
+                stat: chaser.to(tb, &geom),
                 kappa: p.kappa,
                 phase: Phase::new(&geom, tb.n - ca.n, ca.n, u_a, t_s),
+                dv_lim,
+                t_lim,
             };
             // the two chaser-dependent radii, then the fixed offsets
             self.chaser_radii(ra, b, near);
@@ -675,9 +711,9 @@ impl FieldTables {
                 &s.sqrt_2rp[r.clone()],
                 &s.k_part[r],
                 lanes,
-                2,
+                FIXED_AT,
             );
-            let (feasible, i) = choose(lanes, dv_lim, t_lim);
+            let (feasible, i) = choose(lanes);
             out.push(if i == usize::MAX {
                 Transfer {
                     dv_km_s: 0.0,

@@ -21,7 +21,7 @@ use std::sync::{Arc, OnceLock};
 
 use crate::env::config::Physics;
 use crate::env::sweep::{OffsetSoa, PairStatics, TargetTerms, fill_radii, fill_radii_body};
-use crate::orbit::{self, CircularOrbit, NodeAngles, NodeGeometry, PlaneFrame, TWO_PI};
+use crate::orbit::{self, CircularOrbit, FrameSoa, NodeAngles, NodeGeometry, PlaneFrame, TWO_PI};
 
 const PI: f64 = std::f64::consts::PI;
 const INV_TWO_PI: f64 = 1.0 / TWO_PI;
@@ -272,6 +272,8 @@ pub struct ObjectStatic {
     pub t_term: f64,
     /// Return-to-station Δv lower bound from this orbit, km/s.
     pub lb_return: f64,
+    /// sin(inclination), for the observation.
+    pub sin_inc: f64,
 }
 
 /// Static data of one (chaser object, target, candidate) option pair (both modes).
@@ -463,6 +465,8 @@ pub struct FieldTables {
     /// entries padded with invalid ones to [`OffsetSoa::stride`] so that the sweep's loop
     /// over them runs in whole vectors.
     pub(crate) soa: OffsetSoa,
+    /// The objects' plane frames as structure of arrays.
+    pub(crate) frames: FrameSoa,
     rows: Vec<OnceLock<Row>>,
 }
 
@@ -483,6 +487,7 @@ impl FieldTables {
                     dv_term: 2.0 * n * phys.se_semi_major_km,
                     t_term: phys.n_term_orbits * TWO_PI / n,
                     lb_return: return_dv_lower_bound(&phys, o),
+                    sin_inc: o.inc_rad.sin(),
                 }
             })
             .collect();
@@ -501,6 +506,7 @@ impl FieldTables {
         }
         let rows = (0..objects.len()).map(|_| OnceLock::new()).collect();
         FieldTables {
+            frames: FrameSoa::new(objects.iter().map(|o| &o.frame)),
             phys,
             objects,
             soa,
@@ -566,9 +572,10 @@ impl FieldTables {
         let stride = OffsetSoa::stride(n_off);
         let mut pairs = Vec::with_capacity(self.objects.len());
         let mut cands = Vec::with_capacity(self.objects.len() * c_n);
+        let chaser = PairStatics::chaser(p.mu, ca);
         for (b, tb) in self.objects.iter().enumerate() {
             let geom = NodeAngles::between(&ca.frame, &tb.frame);
-            let ps = PairStatics::new(p.mu, ca, tb, &geom);
+            let ps = chaser.to(tb, &geom);
             let mut push = |o: &OffsetStatic| {
                 if !o.valid {
                     cands.push(CandStatic::default());

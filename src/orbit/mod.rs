@@ -202,37 +202,299 @@ pub struct NodeAngles {
 }
 
 impl NodeAngles {
+    /// Two planes that are one: no relative node.
+    pub const COPLANAR: NodeAngles = NodeAngles {
+        coplanar: true,
+        u_node_chaser_rad: 0.0,
+        sigma_rad: 0.0,
+        sin_half: 0.0,
+    };
+
     /// Angles from the chaser frame `c` to the target frame `t`.
     #[inline]
     pub fn between(c: &PlaneFrame, t: &PlaneFrame) -> Self {
-        let n = c.h.cross(&t.h);
-        let nn = n.norm();
-        let cos = c.h.dot(&t.h);
+        let v = |x: &Vec3| [x.x, x.y, x.z];
+        Self::from_vectors(c, v(&t.h), v(&t.e1), v(&t.e2))
+    }
+
+    /// The angles from `c` to every plane of `planes`, in order, into `out` (cleared first):
+    /// the same values as [`between`](Self::between), computed in one vectorised loop.
+    pub fn batch(c: &PlaneFrame, planes: &FrameSoa, out: &mut Vec<NodeAngles>) {
+        out.clear();
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { batch_avx2(c, planes, out) };
+            return;
+        }
+        batch_body(c, planes, out)
+    }
+
+    /// The formula of [`between`](Self::between) without branches, so that loops over many
+    /// planes vectorise. The node direction N = h_c × h_t is not normalised: atan2 does not
+    /// depend on its length.
+    #[inline(always)]
+    fn from_vectors(c: &PlaneFrame, h: [f64; 3], e1: [f64; 3], e2: [f64; 3]) -> Self {
+        let dot = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+        let hc = [c.h.x, c.h.y, c.h.z];
+        let n = [
+            hc[1] * h[2] - hc[2] * h[1],
+            hc[2] * h[0] - hc[0] * h[2],
+            hc[0] * h[1] - hc[1] * h[0],
+        ];
+        let nn = dot(n, n).sqrt();
+        let cos = dot(hc, h);
         // tan(1e-9) = 1e-9 to 27 digits
-        let coplanar = cos > 0.0 && nn < COPLANAR_RAD.tan() * cos;
+        let coplanar = (cos > 0.0) & (nn < COPLANAR_RAD * cos);
         let sin_half = if cos >= 0.0 {
             nn / (2.0 * (1.0 + cos)).sqrt()
         } else {
             (0.5 * (1.0 - cos)).sqrt()
         };
-        if coplanar {
-            return NodeAngles {
-                coplanar,
-                u_node_chaser_rad: 0.0,
-                sigma_rad: 0.0,
-                sin_half,
-            };
-        }
-        let n = n / nn;
-        let unc = n.dot(&c.e2).atan2(n.dot(&c.e1));
-        let unt = n.dot(&t.e2).atan2(n.dot(&t.e1));
+        let unc = atan2(
+            dot(n, [c.e2.x, c.e2.y, c.e2.z]),
+            dot(n, [c.e1.x, c.e1.y, c.e1.z]),
+        );
+        let unt = atan2(dot(n, e2), dot(n, e1));
         NodeAngles {
             coplanar,
-            u_node_chaser_rad: unc,
-            sigma_rad: unt - unc,
+            u_node_chaser_rad: if coplanar { 0.0 } else { unc },
+            sigma_rad: if coplanar { 0.0 } else { unt - unc },
             sin_half,
         }
     }
+}
+
+/// Planes per block of [`batch_body`]: results go to stack arrays first, which the compiler
+/// knows alias nothing, so that the loop vectorises.
+const BATCH: usize = 32;
+
+#[inline(always)]
+fn batch_body(c: &PlaneFrame, planes: &FrameSoa, out: &mut Vec<NodeAngles>) {
+    let n = planes.len();
+    for b0 in (0..n).step_by(BATCH) {
+        let len = BATCH.min(n - b0);
+        let r = b0..b0 + len;
+        fn col(v: &[Vec<f64>; 3], r: std::ops::Range<usize>) -> [&[f64]; 3] {
+            [&v[0][r.clone()], &v[1][r.clone()], &v[2][r]]
+        }
+        let (h, e1, e2) = (
+            col(&planes.h, r.clone()),
+            col(&planes.e1, r.clone()),
+            col(&planes.e2, r),
+        );
+        let mut o = [[0.0f64; BATCH]; 4];
+        for i in 0..len {
+            let a = NodeAngles::from_vectors(
+                c,
+                [h[0][i], h[1][i], h[2][i]],
+                [e1[0][i], e1[1][i], e1[2][i]],
+                [e2[0][i], e2[1][i], e2[2][i]],
+            );
+            o[0][i] = if a.coplanar { 1.0 } else { 0.0 };
+            (o[1][i], o[2][i], o[3][i]) = (a.u_node_chaser_rad, a.sigma_rad, a.sin_half);
+        }
+        out.extend((0..len).map(|i| NodeAngles {
+            coplanar: o[0][i] > 0.5,
+            u_node_chaser_rad: o[1][i],
+            sigma_rad: o[2][i],
+            sin_half: o[3][i],
+        }));
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn batch_avx2(c: &PlaneFrame, planes: &FrameSoa, out: &mut Vec<NodeAngles>) {
+    batch_body(c, planes, out)
+}
+
+/// Plane frames as structure of arrays (component k of h, e1, e2 in `h[k]`, `e1[k]`,
+/// `e2[k]`), for [`NodeAngles::batch`].
+#[derive(Clone, Debug, Default)]
+pub struct FrameSoa {
+    h: [Vec<f64>; 3],
+    e1: [Vec<f64>; 3],
+    e2: [Vec<f64>; 3],
+}
+
+impl FrameSoa {
+    /// The columns of `frames`.
+    pub fn new<'a>(frames: impl IntoIterator<Item = &'a PlaneFrame>) -> Self {
+        let mut s = FrameSoa::default();
+        for f in frames {
+            for (col, v) in [(&mut s.h, &f.h), (&mut s.e1, &f.e1), (&mut s.e2, &f.e2)] {
+                col[0].push(v.x);
+                col[1].push(v.y);
+                col[2].push(v.z);
+            }
+        }
+        s
+    }
+
+    /// Number of planes.
+    pub fn len(&self) -> usize {
+        self.h[0].len()
+    }
+
+    /// No planes.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// tan(π/8): above this ratio [`atan2`] reduces by π/4.
+const TAN_PI_8: f64 = 0.414_213_562_373_095_03;
+
+/// atan(t) = t + t·s·P(s), s = t², |t| ≤ tan(π/8): P's coefficients, highest degree first
+/// (a Chebyshev fit of (atan t − t)/(t s) in 50-digit arithmetic; 0.58 ulp on the interval).
+const ATAN_P: [f64; 11] = [
+    -0.019_175_404_711_104_935,
+    0.039_230_447_784_793_09,
+    -0.050_854_078_345_894_844,
+    0.058_581_409_048_663_28,
+    -0.066_645_105_255_089_36,
+    0.076_921_831_253_768_92,
+    -0.090_909_045_753_064_9,
+    0.111_111_110_151_870_18,
+    -0.142_857_142_846_656_82,
+    0.199_999_999_999_955_16,
+    -0.333_333_333_333_333_3,
+];
+
+/// atan2(y, x) in (−π, π], within 2 ulp of the exact value (libm's is correctly rounded),
+/// from operations that vectorise: one division and a polynomial, no branches. atan2(±0, x)
+/// is ±0 or ±π as in libm; NaN in gives NaN out.
+#[inline(always)]
+pub fn atan2(y: f64, x: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
+    let (ax, ay) = (x.abs(), y.abs());
+    let swap = ay > ax;
+    let (num, den) = if swap { (ax, ay) } else { (ay, ax) };
+    // num/den ≤ 1; above tan(π/8), atan(z) = π/4 + atan((z − 1)/(z + 1))
+    let big = num > TAN_PI_8 * den;
+    let p = if big { num - den } else { num };
+    let q = if big { num + den } else { den };
+    // atan2(0, 0) = 0
+    let t = p / if q == 0.0 { 1.0 } else { q };
+    let s = t * t;
+    let mut r = ATAN_P[0];
+    for &k in &ATAN_P[1..] {
+        r = r * s + k;
+    }
+    let a = t + t * s * r;
+    let a = if big { FRAC_PI_4 + a } else { a };
+    let a = if swap { FRAC_PI_2 - a } else { a };
+    let a = if x.is_sign_negative() { PI - a } else { a };
+    a.copysign(y)
+}
+
+/// π/2 in three parts for the Cody–Waite reduction of [`sin_cos`]: the first two have 33
+/// significant bits, so k·part is exact for |k| < 2²⁰.
+const PIO2: [f64; 3] = [
+    1.570_796_326_734_125_6,
+    6.077_100_506_303_966e-11,
+    2.022_266_248_795_950_6e-21,
+];
+
+/// sin r = r + r·s·S(s) and cos r = 1 − s/2 + s²·C(s), s = r², |r| ≤ π/4: the coefficients,
+/// highest degree first (Chebyshev fits in 50-digit arithmetic; 0.70 and 1.19 ulp).
+const SIN_P: [f64; 7] = [
+    -7.586_691_094_197_958e-13,
+    1.605_853_151_679_775_8e-10,
+    -2.505_210_623_180_283_7e-8,
+    2.755_731_921_933_731_2e-6,
+    -1.984_126_984_126_506_3e-4,
+    8.333_333_333_333_331e-3,
+    -0.166_666_666_666_666_66,
+];
+const COS_P: [f64; 7] = [
+    4.745_868_553_081_665_6e-14,
+    -1.147_046_083_079_530_4e-11,
+    2.087_675_579_072_196_3e-9,
+    -2.755_731_922_140_179e-7,
+    2.480_158_730_158_464_5e-5,
+    -1.388_888_888_888_888_7e-3,
+    0.041_666_666_666_666_664,
+];
+
+/// Largest |x| for which [`sin_cos`] uses its own reduction (beyond it, libm's).
+pub const SIN_COS_MAX_ARG: f64 = 1e5;
+
+/// (sin x, cos x) within 2.3·10⁻¹⁶ (2 ulp of 1) of libm's for |x| ≤ [`SIN_COS_MAX_ARG`], from
+/// operations that vectorise (no branches, no table); libm's beyond. For the observation,
+/// whose f32 features it gives as libm does (tested).
+#[inline(always)]
+pub fn sin_cos(x: f64) -> (f64, f64) {
+    let k = (x * std::f64::consts::FRAC_2_PI + 0.5).floor();
+    let r = ((x - k * PIO2[0]) - k * PIO2[1]) - k * PIO2[2];
+    let s = r * r;
+    let mut p = SIN_P[0];
+    for &c in &SIN_P[1..] {
+        p = p * s + c;
+    }
+    let mut q = COS_P[0];
+    for &c in &COS_P[1..] {
+        q = q * s + c;
+    }
+    let (sv, cv) = (r + r * s * p, 1.0 - 0.5 * s + s * s * q);
+    // the quadrant k mod 4, exactly
+    let quad = k - 4.0 * (k * 0.25).floor();
+    let (si, co) = if (quad == 1.0) | (quad == 3.0) {
+        (cv, sv)
+    } else {
+        (sv, cv)
+    };
+    (
+        if quad >= 2.0 { -si } else { si },
+        if (quad == 1.0) | (quad == 2.0) {
+            -co
+        } else {
+            co
+        },
+    )
+}
+
+/// [`sin_cos`] of every `x`, into `sin` and `cos` (same lengths), in one vectorised loop.
+///
+/// # Panics
+/// If the lengths differ.
+pub fn sin_cos_batch(x: &[f64], sin: &mut [f64], cos: &mut [f64]) {
+    assert!(
+        x.len() == sin.len() && x.len() == cos.len(),
+        "sin_cos_batch lengths"
+    );
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2 (checked just above).
+        unsafe { sin_cos_avx2(x, sin, cos) };
+        return;
+    }
+    sin_cos_body(x, sin, cos)
+}
+
+#[inline(always)]
+fn sin_cos_body(x: &[f64], sin: &mut [f64], cos: &mut [f64]) {
+    let n = x.len();
+    let (sin, cos) = (&mut sin[..n], &mut cos[..n]);
+    let mut far = false;
+    for i in 0..n {
+        (sin[i], cos[i]) = sin_cos(x[i]);
+        far |= x[i].abs() > SIN_COS_MAX_ARG;
+    }
+    if far {
+        for i in 0..n {
+            if x[i].abs() > SIN_COS_MAX_ARG {
+                (sin[i], cos[i]) = x[i].sin_cos();
+            }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn sin_cos_avx2(x: &[f64], sin: &mut [f64], cos: &mut [f64]) {
+    sin_cos_body(x, sin, cos)
 }
 
 /// A circular orbit (r, i, Ω, u₀) with u(t) = u₀ + n t (spec §2).
@@ -419,7 +681,8 @@ mod tests {
     fn node_angles_agree_with_node_geometry() {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(8);
-        let mut worst = 0.0f64;
+        let (mut worst, mut worst_u) = (0.0f64, 0.0f64);
+        let mut frames = Vec::new();
         for k in 0..20_000 {
             use std::f64::consts::PI;
             let (i1, o1) = (rng.random_range(0.0..PI), rng.random_range(0.0..TWO_PI));
@@ -436,16 +699,111 @@ mod tests {
                 _ => (rng.random_range(0.0..PI), rng.random_range(0.0..TWO_PI)),
             };
             let (c, t) = (PlaneFrame::new(i1, o1), PlaneFrame::new(i2, o2));
+            frames.push(t);
             let g = NodeGeometry::between(&c, &t);
             let a = NodeAngles::between(&c, &t);
             assert_eq!(a.coplanar, g.coplanar);
-            assert_eq!(a.u_node_chaser_rad, g.u_node_chaser_rad);
-            assert_eq!(a.sigma_rad, g.sigma_rad);
+            // the polynomial atan2 (2 ulp) against libm's, on the same node direction
+            let d = |x: f64, y: f64| (x - y).abs();
+            worst_u = worst_u.max(d(a.u_node_chaser_rad, g.u_node_chaser_rad));
+            worst_u = worst_u.max(d(a.sigma_rad, g.sigma_rad));
             worst = worst.max((a.sin_half - g.sin_half).abs());
         }
         assert!(worst < 1e-15, "sin(θ/2) differs by {worst:e}");
+        assert!(worst_u < 4e-15, "angles differ by {worst_u:e} rad");
         let f = PlaneFrame::new(1.7, 0.3);
         let a = NodeAngles::between(&f, &f);
         assert!(a.coplanar && a.sin_half == 0.0 && a.sigma_rad == 0.0);
+        // the batch gives the same bits as one pair at a time (the sweep and the row rely on it)
+        let soa = FrameSoa::new(&frames[..1000]);
+        let mut out = Vec::new();
+        for c in &frames[..20] {
+            NodeAngles::batch(c, &soa, &mut out);
+            assert_eq!(out.len(), 1000);
+            for (o, t) in out.iter().zip(&frames) {
+                assert_eq!(*o, NodeAngles::between(c, t));
+            }
+        }
+        // the coplanar test compares with COPLANAR_RAD for tan(COPLANAR_RAD)
+        assert_eq!(COPLANAR_RAD.tan(), COPLANAR_RAD);
+    }
+
+    /// The polynomial sin/cos against libm's: within 2.3e-16 (2 ulp of 1), the same f32 values, libm's
+    /// beyond the reduction's range.
+    #[test]
+    fn sin_cos_within_two_ulp_of_libm_and_equal_in_f32() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let n = 300_000;
+        let x: Vec<f64> = (0..n)
+            .map(|k| match k % 3 {
+                0 => rng.random_range(-7.0..7.0),
+                1 => rng.random_range(-2000.0..2000.0),
+                _ => rng.random_range(-SIN_COS_MAX_ARG..SIN_COS_MAX_ARG),
+            })
+            .chain([0.0, -0.0, 1e-300, 1e6, -3e7, 1e300])
+            .collect();
+        let (mut s, mut c) = (vec![0.0; x.len()], vec![0.0; x.len()]);
+        sin_cos_batch(&x, &mut s, &mut c);
+        let (mut worst, mut f32_diff) = (0.0f64, 0);
+        for i in 0..x.len() {
+            let (ws, wc) = x[i].sin_cos();
+            let own = if x[i].abs() > SIN_COS_MAX_ARG {
+                (ws, wc)
+            } else {
+                sin_cos(x[i])
+            };
+            assert_eq!((s[i], c[i]), own);
+            worst = worst.max((s[i] - ws).abs()).max((c[i] - wc).abs());
+            f32_diff += usize::from(s[i] as f32 != ws as f32 || c[i] as f32 != wc as f32);
+        }
+        assert!(worst <= 2.3e-16, "differs from libm by {worst:e}");
+        // an f32 can differ only where the f64 lies within 2e-16 of a rounding boundary
+        assert!(f32_diff <= 2, "{f32_diff} f32 values differ");
+        assert_eq!(sin_cos(0.0), (0.0, 1.0));
+    }
+
+    /// The polynomial atan2 against libm's: within 2 ulp everywhere, the quadrants and signed
+    /// zeros as libm has them.
+    #[test]
+    fn atan2_within_two_ulp_of_libm() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut worst = 0.0f64;
+        for k in 0..400_000 {
+            let mut y: f64 = rng.random_range(-1.0..1.0);
+            let mut x: f64 = rng.random_range(-1.0..1.0);
+            // tiny, huge and near-diagonal ratios
+            match k % 5 {
+                0 => y *= 1e-9,
+                1 => x *= 1e-9,
+                2 => y = x * rng.random_range(0.99..1.01),
+                3 => (x, y) = (x * 1e3, y * 1e3),
+                _ => {}
+            }
+            let (got, want) = (atan2(y, x), y.atan2(x));
+            let ulp = f64::from_bits(want.abs().to_bits() + 1) - want.abs();
+            worst = worst.max((got - want).abs() / ulp);
+        }
+        assert!(worst <= 2.0, "{worst} ulp");
+        for (y, x) in [
+            (0.0, 1.0),
+            (-0.0, 1.0),
+            (0.0, -1.0),
+            (-0.0, -1.0),
+            (1.0, 0.0),
+            (-1.0, 0.0),
+            (0.0, 0.0),
+            (1.0, 1.0),
+            (-1.0, -1.0),
+            (3.0, -4.0),
+        ] {
+            let (got, want) = (atan2(y, x), f64::atan2(y, x));
+            assert!(
+                (got - want).abs() <= 4.5e-16 && got.is_sign_negative() == want.is_sign_negative(),
+                "atan2({y}, {x}) = {got}, libm {want}"
+            );
+        }
+        assert!(atan2(f64::NAN, 1.0).is_nan() && atan2(1.0, f64::NAN).is_nan());
     }
 }
