@@ -10,7 +10,7 @@
 //! | module | owns | must not know |
 //! |---|---|---|
 //! | [`orbit`] | two-body maths, Hohmann, plane geometry | episodes, RNGs |
-//! | [`env`] | the MDP, masks, observation, vectorized env, fields | tensors, burn |
+//! | [`env`](mod@env) | the MDP, masks, observation, vectorized env, fields | tensors, burn |
 //! | [`planner`] | the `Planner` trait, episode runner | any concrete planner |
 //! | [`baselines`] | greedy / rollout / random heuristics | burn |
 //! | [`mcts`] | arena UCT search | burn |

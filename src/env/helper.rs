@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 
 /// How long an idle helper spins before it parks, unless the environment variable
 /// `ADR_HELPER_SPIN_US` (read once, microseconds) says otherwise; 0 parks at once.
-pub const SPIN: Duration = Duration::from_micros(200);
+pub(crate) const SPIN: Duration = Duration::from_micros(200);
 
 fn spin_time() -> Duration {
     std::env::var("ADR_HELPER_SPIN_US")
@@ -151,7 +151,7 @@ impl Drop for RoundGuard {
 ///
 /// # Panics
 /// If a helper's call panicked (after every call has returned).
-pub fn run(task: &(dyn Fn(bool) + Sync)) {
+pub(crate) fn run(task: &(dyn Fn(bool) + Sync)) {
     let pool = pool();
     let helpers = pool.helpers.get().map_or(&[][..], Vec::as_slice);
     if helpers.is_empty()

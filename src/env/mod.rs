@@ -9,7 +9,7 @@
 
 pub mod config;
 pub mod field;
-pub mod helper;
+pub(crate) mod helper;
 pub mod sweep;
 pub mod transfer;
 pub mod vec_env;

@@ -1,4 +1,4 @@
-//! N environments stepped in parallel with rayon, with auto-reset.
+//! N environments stepped in parallel (on helper threads of their own), with auto-reset.
 //!
 //! Buffers are contiguous and indexed `[env * obs_size + i]` so that they can be
 //! turned into tensors as they are. When an episode ends, the observation that
@@ -175,8 +175,8 @@ impl VecEnv {
     /// Step every environment with its action, in parallel; finished episodes auto-reset.
     ///
     /// The calling thread takes environments one at a time from the front of the batch and
-    /// the [`helper`](super::helper) threads (rayon's thread count less one, spinning between
-    /// steps) from the back, until they meet: the load balances, and an environment mostly
+    /// helper threads (rayon's thread count less one, spinning for 200 µs between steps, see
+    /// `src/env/helper.rs`; `ADR_HELPER_SPIN_US` changes the spin) from the back, until they meet: the load balances, and an environment mostly
     /// stays on the same core from step to step. Each environment is stepped by exactly one
     /// thread, so results do not depend on the thread count.
     ///
