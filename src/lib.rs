@@ -18,6 +18,9 @@
 //! | [`eval`] | running planners on fixed cases, tables, CSV/JSON, plots | ppo, mcts |
 #![warn(missing_docs)]
 
+#[macro_use]
+mod simd;
+
 pub mod agents;
 pub mod baselines;
 pub mod env;

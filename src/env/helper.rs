@@ -8,7 +8,7 @@
 //!
 //! [`run`] is the only entry: it runs `task` on the calling thread and on every helper, and
 //! returns when all have finished. The process has one set of helpers (as many as rayon's
-//! thread count, less the caller); a call that finds them busy (another thread stepping its
+//! thread count at first use, less the caller); a call that finds them busy (another thread stepping its
 //! own vectorized env, or a nested call) runs `task` on the caller alone, which gives the same
 //! results because the task divides its work dynamically.
 

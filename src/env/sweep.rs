@@ -152,78 +152,47 @@ impl TargetTerms {
     }
 }
 
-/// The target-side statics of phasing radii r_p = `r0` + `offsets[i]` to one target, written to
-/// `out[base..base + offsets.len()]` in one vectorisable loop. A radius is valid when it drifts
-/// (|r_p − r_t| ≥ the minimum offset) and, if `band`, lies in the altitude band (the fixed
-/// offsets; the co-elliptic and direct radii have no band test).
-#[inline(always)]
-pub(crate) fn fill_radii_body(
-    t: &TargetTerms,
-    r0: f64,
-    offsets: &[f64],
-    band: bool,
-    out: &mut OffsetSoa,
-    base: usize,
-) {
-    let n = offsets.len();
-    let r = base..base + n;
-    let (r_p, valid, below) = (
-        &mut out.r_p[r.clone()],
-        &mut out.valid[r.clone()],
-        &mut out.below[r.clone()],
-    );
-    let (t2, dvh2, v_p) = (
-        &mut out.t2[r.clone()],
-        &mut out.dvh2[r.clone()],
-        &mut out.v_p[r.clone()],
-    );
-    let (inv_np, inv_rho) = (&mut out.inv_np[r.clone()], &mut out.inv_rho[r.clone()]);
-    let (sqrt_2rp, k_part) = (&mut out.sqrt_2rp[r.clone()], &mut out.k_part[r]);
-    for i in 0..n {
-        let e = t.radius(r0 + offsets[i], band);
-        r_p[i] = e.r_p;
-        valid[i] = if e.valid { 1.0 } else { 0.0 };
-        below[i] = if e.below { 1.0 } else { 0.0 };
-        t2[i] = e.t2;
-        dvh2[i] = e.dvh2;
-        v_p[i] = e.v_p;
-        inv_np[i] = e.inv_np;
-        inv_rho[i] = e.inv_rho;
-        sqrt_2rp[i] = e.sqrt_2rp;
-        k_part[i] = e.k_part;
+avx2_or_plain! {
+    /// The target-side statics of phasing radii r_p = `r0` + `offsets[i]` to one target, written to
+    /// `out[base..base + offsets.len()]` in one vectorisable loop. A radius is valid when it drifts
+    /// (|r_p − r_t| ≥ the minimum offset) and, if `band`, lies in the altitude band (the fixed
+    /// offsets; the co-elliptic and direct radii have no band test).
+    pub(crate) fn fill_radii(
+        t: &TargetTerms,
+        r0: f64,
+        offsets: &[f64],
+        band: bool,
+        out: &mut OffsetSoa,
+        base: usize,
+    ) {
+        let n = offsets.len();
+        let r = base..base + n;
+        let (r_p, valid, below) = (
+            &mut out.r_p[r.clone()],
+            &mut out.valid[r.clone()],
+            &mut out.below[r.clone()],
+        );
+        let (t2, dvh2, v_p) = (
+            &mut out.t2[r.clone()],
+            &mut out.dvh2[r.clone()],
+            &mut out.v_p[r.clone()],
+        );
+        let (inv_np, inv_rho) = (&mut out.inv_np[r.clone()], &mut out.inv_rho[r.clone()]);
+        let (sqrt_2rp, k_part) = (&mut out.sqrt_2rp[r.clone()], &mut out.k_part[r]);
+        for i in 0..n {
+            let e = t.radius(r0 + offsets[i], band);
+            r_p[i] = e.r_p;
+            valid[i] = if e.valid { 1.0 } else { 0.0 };
+            below[i] = if e.below { 1.0 } else { 0.0 };
+            t2[i] = e.t2;
+            dvh2[i] = e.dvh2;
+            v_p[i] = e.v_p;
+            inv_np[i] = e.inv_np;
+            inv_rho[i] = e.inv_rho;
+            sqrt_2rp[i] = e.sqrt_2rp;
+            k_part[i] = e.k_part;
+        }
     }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn fill_radii_avx2(
-    t: &TargetTerms,
-    r0: f64,
-    offsets: &[f64],
-    band: bool,
-    out: &mut OffsetSoa,
-    base: usize,
-) {
-    fill_radii_body(t, r0, offsets, band, out, base)
-}
-
-/// See [`fill_radii_body`]; AVX2 where the CPU has it (same values either way: every
-/// operation is correctly rounded in both).
-pub(crate) fn fill_radii(
-    t: &TargetTerms,
-    r0: f64,
-    offsets: &[f64],
-    band: bool,
-    out: &mut OffsetSoa,
-    base: usize,
-) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2 (checked just above).
-        unsafe { fill_radii_avx2(t, r0, offsets, band, out, base) };
-        return;
-    }
-    fill_radii_body(t, r0, offsets, band, out, base)
 }
 
 /// What every candidate of one (chaser object, target) pair shares, fixed in time; with
@@ -339,7 +308,7 @@ struct PairTerms {
 /// +∞ (never chosen). Slot order is option order, so the tie rule can run over slots.
 ///
 /// The fixed offsets start on a vector boundary so that [`choose`] reads each vector that
-/// `lanes_body` wrote as one load: a load that straddles two stores cannot be forwarded from
+/// `fill_lanes` wrote as one load: a load that straddles two stores cannot be forwarded from
 /// them and stalls (that cost the choice about an eighth of its time).
 #[derive(Default)]
 struct Lanes {
@@ -398,168 +367,101 @@ fn wrap(x: f64) -> f64 {
     }
 }
 
-/// The candidates' J, Δv, Δt and validity, written to `out[base..]`; the formulas and their
-/// order are those of `build_row` and `Phase`.
-///
-/// The ten columns are separate slice arguments on purpose: slice parameters tell the compiler
-/// they do not alias `out`, which the vectorised loop relies on. Passing them as one struct of
-/// slices, or as `&OffsetSoa` plus a range, made the sweep step 16 → 19.5–21 µs
-/// (`cargo bench --bench env -- "cold: sweep"`, interleaved).
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn lanes_body(
-    p: &PairTerms,
-    r_p: &[f64],
-    valid: &[f64],
-    below: &[f64],
-    t2: &[f64],
-    dvh2: &[f64],
-    v_p: &[f64],
-    inv_np: &[f64],
-    inv_rho: &[f64],
-    sqrt_2rp: &[f64],
-    k_part: &[f64],
-    out: &mut Lanes,
-    base: usize,
-) {
-    let n = r_p.len();
-    let (valid, below, t2, dvh2) = (&valid[..n], &below[..n], &t2[..n], &dvh2[..n]);
-    let (v_p, inv_np, inv_rho) = (&v_p[..n], &inv_np[..n], &inv_rho[..n]);
-    let (sqrt_2rp, k_part) = (&sqrt_2rp[..n], &k_part[..n]);
-    let st = out.stride;
-    let (ja, jb) = out.j.split_at_mut(st);
-    let (dva, dvb) = out.dv.split_at_mut(st);
-    let (dta, dtb) = out.dt.split_at_mut(st);
-    let (jfa, jfb) = out.jf.split_at_mut(st);
-    let (jfa, jfb) = (&mut jfa[base..base + n], &mut jfb[base..base + n]);
-    let (ja, jb) = (&mut ja[base..base + n], &mut jb[base..base + n]);
-    let (dva, dvb) = (&mut dva[base..base + n], &mut dvb[base..base + n]);
-    let (dta, dtb) = (&mut dta[base..base + n], &mut dtb[base..base + n]);
-    let ph = p.phase;
-    for i in 0..n {
-        let CandTerms {
-            leg1,
-            fixed_t,
-            dv_a,
-            dv_b,
-            k,
-        } = p
-            .stat
-            .candidate(r_p[i], sqrt_2rp[i], v_p[i], t2[i], dvh2[i], k_part[i]);
-        let bl = below[i] > 0.5;
-        let xa = k - ph.phi_a;
-        let tau_a = wrap(if bl { -xa } else { xa }) * inv_rho[i];
-        let xb = k - ph.phi_b;
-        let tau_b = wrap(if bl { -xb } else { xb }) * inv_rho[i];
-        let m = if leg1 { ph.m1 } else { ph.m0 };
-        let ok = valid[i] > 0.5;
-        let d_a = tau_a + fixed_t;
-        let d_b = ph.w + tau_b + fixed_t;
-        let ok_a = ok & (ph.coplanar | (m * inv_np[i] <= tau_a));
-        let j_a = if ok_a {
-            dv_a + p.kappa * d_a
-        } else {
-            f64::INFINITY
-        };
-        let j_b = if ok {
-            dv_b + p.kappa * d_b
-        } else {
-            f64::INFINITY
-        };
-        let fits = |dv: f64, dt: f64| (dv <= p.dv_lim) & (dt <= p.t_lim);
-        (ja[i], dva[i], dta[i]) = (j_a, dv_a, d_a);
-        (jb[i], dvb[i], dtb[i]) = (j_b, dv_b, d_b);
-        jfa[i] = if fits(dv_a, d_a) { j_a } else { f64::INFINITY };
-        jfb[i] = if fits(dv_b, d_b) { j_b } else { f64::INFINITY };
+avx2_or_plain! {
+    /// The candidates' J, Δv, Δt and validity, written to `out[base..]`; the formulas and their
+    /// order are those of `build_row` and `Phase`.
+    ///
+    /// The ten columns are separate slice arguments on purpose: slice parameters tell the compiler
+    /// they do not alias `out`, which the vectorised loop relies on. Passing them as one struct of
+    /// slices, or as `&OffsetSoa` plus a range, made the sweep step 16 → 19.5–21 µs
+    /// (`cargo bench --bench env -- "cold: sweep"`, interleaved).
+    #[allow(clippy::too_many_arguments)]
+    fn fill_lanes(
+        p: &PairTerms,
+        r_p: &[f64],
+        valid: &[f64],
+        below: &[f64],
+        t2: &[f64],
+        dvh2: &[f64],
+        v_p: &[f64],
+        inv_np: &[f64],
+        inv_rho: &[f64],
+        sqrt_2rp: &[f64],
+        k_part: &[f64],
+        out: &mut Lanes,
+        base: usize,
+    ) {
+        let n = r_p.len();
+        let (valid, below, t2, dvh2) = (&valid[..n], &below[..n], &t2[..n], &dvh2[..n]);
+        let (v_p, inv_np, inv_rho) = (&v_p[..n], &inv_np[..n], &inv_rho[..n]);
+        let (sqrt_2rp, k_part) = (&sqrt_2rp[..n], &k_part[..n]);
+        let st = out.stride;
+        let (ja, jb) = out.j.split_at_mut(st);
+        let (dva, dvb) = out.dv.split_at_mut(st);
+        let (dta, dtb) = out.dt.split_at_mut(st);
+        let (jfa, jfb) = out.jf.split_at_mut(st);
+        let (jfa, jfb) = (&mut jfa[base..base + n], &mut jfb[base..base + n]);
+        let (ja, jb) = (&mut ja[base..base + n], &mut jb[base..base + n]);
+        let (dva, dvb) = (&mut dva[base..base + n], &mut dvb[base..base + n]);
+        let (dta, dtb) = (&mut dta[base..base + n], &mut dtb[base..base + n]);
+        let ph = p.phase;
+        for i in 0..n {
+            let CandTerms {
+                leg1,
+                fixed_t,
+                dv_a,
+                dv_b,
+                k,
+            } = p
+                .stat
+                .candidate(r_p[i], sqrt_2rp[i], v_p[i], t2[i], dvh2[i], k_part[i]);
+            let bl = below[i] > 0.5;
+            let xa = k - ph.phi_a;
+            let tau_a = wrap(if bl { -xa } else { xa }) * inv_rho[i];
+            let xb = k - ph.phi_b;
+            let tau_b = wrap(if bl { -xb } else { xb }) * inv_rho[i];
+            let m = if leg1 { ph.m1 } else { ph.m0 };
+            let ok = valid[i] > 0.5;
+            let d_a = tau_a + fixed_t;
+            let d_b = ph.w + tau_b + fixed_t;
+            let ok_a = ok & (ph.coplanar | (m * inv_np[i] <= tau_a));
+            let j_a = if ok_a {
+                dv_a + p.kappa * d_a
+            } else {
+                f64::INFINITY
+            };
+            let j_b = if ok {
+                dv_b + p.kappa * d_b
+            } else {
+                f64::INFINITY
+            };
+            let fits = |dv: f64, dt: f64| (dv <= p.dv_lim) & (dt <= p.t_lim);
+            (ja[i], dva[i], dta[i]) = (j_a, dv_a, d_a);
+            (jb[i], dvb[i], dtb[i]) = (j_b, dv_b, d_b);
+            jfa[i] = if fits(dv_a, d_a) { j_a } else { f64::INFINITY };
+            jfb[i] = if fits(dv_b, d_b) { j_b } else { f64::INFINITY };
+        }
     }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[allow(clippy::too_many_arguments)]
-unsafe fn lanes_avx2(
-    p: &PairTerms,
-    r_p: &[f64],
-    valid: &[f64],
-    below: &[f64],
-    t2: &[f64],
-    dvh2: &[f64],
-    v_p: &[f64],
-    inv_np: &[f64],
-    inv_rho: &[f64],
-    sqrt_2rp: &[f64],
-    k_part: &[f64],
-    out: &mut Lanes,
-    base: usize,
-) {
-    lanes_body(
-        p, r_p, valid, below, t2, dvh2, v_p, inv_np, inv_rho, sqrt_2rp, k_part, out, base,
-    )
-}
-
-#[allow(clippy::too_many_arguments)]
-fn fill_lanes(
-    p: &PairTerms,
-    r_p: &[f64],
-    valid: &[f64],
-    below: &[f64],
-    t2: &[f64],
-    dvh2: &[f64],
-    v_p: &[f64],
-    inv_np: &[f64],
-    inv_rho: &[f64],
-    sqrt_2rp: &[f64],
-    k_part: &[f64],
-    out: &mut Lanes,
-    base: usize,
-) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2 (checked just above).
-        unsafe {
-            lanes_avx2(
-                p, r_p, valid, below, t2, dvh2, v_p, inv_np, inv_rho, sqrt_2rp, k_part, out, base,
-            )
-        };
-        return;
+avx2_or_plain! {
+    /// The choice of [`Row::evaluate`](super::transfer::Row::evaluate) over the options in `l`:
+    /// (whether a feasible option exists, slot of the chosen option or `usize::MAX` if none).
+    ///
+    /// The rule is sequential: in index order an option replaces the best when its J is lower by
+    /// more than the tie tolerance. Its result always lies within the tolerance of the minimum J
+    /// (after the minimiser is seen the best is at most min + tol, and it only decreases), so when
+    /// the minimiser is the only option within min + tol it is the answer. That is found with
+    /// branch-free passes (minimum, then count), vectorised; only true near-ties (direct in modes
+    /// A and B, say) take the sequential scan.
+    #[inline]
+    fn choose(l: &Lanes) -> (bool, usize) {
+        let feas = pick(&l.jf);
+        if feas != usize::MAX {
+            return (true, feas);
+        }
+        (false, pick(&l.j))
     }
-    lanes_body(
-        p, r_p, valid, below, t2, dvh2, v_p, inv_np, inv_rho, sqrt_2rp, k_part, out, base,
-    )
-}
-
-/// The choice of [`Row::evaluate`](super::transfer::Row::evaluate) over the options in `l`:
-/// (whether a feasible option exists, slot of the chosen option or `usize::MAX` if none).
-///
-/// The rule is sequential: in index order an option replaces the best when its J is lower by
-/// more than the tie tolerance. Its result always lies within the tolerance of the minimum J
-/// (after the minimiser is seen the best is at most min + tol, and it only decreases), so when
-/// the minimiser is the only option within min + tol it is the answer. That is found with
-/// branch-free passes (minimum, then count), vectorised; only true near-ties (direct in modes
-/// A and B, say) take the sequential scan.
-#[inline]
-fn choose(l: &Lanes) -> (bool, usize) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2 (checked just above).
-        return unsafe { choose_avx2(l) };
-    }
-    choose_body(l)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn choose_avx2(l: &Lanes) -> (bool, usize) {
-    choose_body(l)
-}
-
-#[inline(always)]
-fn choose_body(l: &Lanes) -> (bool, usize) {
-    let feas = pick(&l.jf);
-    if feas != usize::MAX {
-        return (true, feas);
-    }
-    (false, pick(&l.j))
 }
 
 /// The least of `v` ignoring NaN (+∞ if none), in four independent lanes so that it

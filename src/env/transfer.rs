@@ -20,7 +20,7 @@
 use std::sync::{Arc, OnceLock};
 
 use crate::env::config::Physics;
-use crate::env::sweep::{OffsetSoa, PairStatics, TargetTerms, fill_radii, fill_radii_body};
+use crate::env::sweep::{OffsetSoa, PairStatics, TargetTerms, fill_radii};
 use crate::orbit::{self, CircularOrbit, FrameSoa, NodeAngles, NodeGeometry, PlaneFrame, TWO_PI};
 
 const PI: f64 = std::f64::consts::PI;
@@ -523,7 +523,7 @@ impl FieldTables {
         let rt = tb.orbit.r_km;
         out.resize(2);
         let radii = [ra + p.coe_fraction * (rt - ra), ra];
-        fill_radii_body(&TargetTerms::new(p, tb), 0.0, &radii, false, out, 0);
+        fill_radii(&TargetTerms::new(p, tb), 0.0, &radii, false, out, 0);
     }
 
     /// Phasing radius (km) and mode of option `option` from object `a` to target `b`, without

@@ -221,13 +221,7 @@ impl NodeAngles {
     /// the same values as [`between`](Self::between), computed in one vectorised loop.
     pub fn batch(c: &PlaneFrame, planes: &FrameSoa, out: &mut Vec<NodeAngles>) {
         out.clear();
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above).
-            unsafe { batch_avx2(c, planes, out) };
-            return;
-        }
-        batch_body(c, planes, out)
+        batch_any(c, planes, out)
     }
 
     /// The formula of [`between`](Self::between) without branches, so that loops over many
@@ -265,48 +259,43 @@ impl NodeAngles {
     }
 }
 
-/// Planes per block of [`batch_body`]: results go to stack arrays first, which the compiler
+/// Planes per block of `batch_any`: results go to stack arrays first, which the compiler
 /// knows alias nothing, so that the loop vectorises.
 const BATCH: usize = 32;
 
-#[inline(always)]
-fn batch_body(c: &PlaneFrame, planes: &FrameSoa, out: &mut Vec<NodeAngles>) {
-    let n = planes.len();
-    for b0 in (0..n).step_by(BATCH) {
-        let len = BATCH.min(n - b0);
-        let r = b0..b0 + len;
-        fn col(v: &[Vec<f64>; 3], r: std::ops::Range<usize>) -> [&[f64]; 3] {
-            [&v[0][r.clone()], &v[1][r.clone()], &v[2][r]]
-        }
-        let (h, e1, e2) = (
-            col(&planes.h, r.clone()),
-            col(&planes.e1, r.clone()),
-            col(&planes.e2, r),
-        );
-        let mut o = [[0.0f64; BATCH]; 4];
-        for i in 0..len {
-            let a = NodeAngles::from_vectors(
-                c,
-                [h[0][i], h[1][i], h[2][i]],
-                [e1[0][i], e1[1][i], e1[2][i]],
-                [e2[0][i], e2[1][i], e2[2][i]],
+avx2_or_plain! {
+    fn batch_any(c: &PlaneFrame, planes: &FrameSoa, out: &mut Vec<NodeAngles>) {
+        let n = planes.len();
+        for b0 in (0..n).step_by(BATCH) {
+            let len = BATCH.min(n - b0);
+            let r = b0..b0 + len;
+            fn col(v: &[Vec<f64>; 3], r: std::ops::Range<usize>) -> [&[f64]; 3] {
+                [&v[0][r.clone()], &v[1][r.clone()], &v[2][r]]
+            }
+            let (h, e1, e2) = (
+                col(&planes.h, r.clone()),
+                col(&planes.e1, r.clone()),
+                col(&planes.e2, r),
             );
-            o[0][i] = if a.coplanar { 1.0 } else { 0.0 };
-            (o[1][i], o[2][i], o[3][i]) = (a.u_node_chaser_rad, a.sigma_rad, a.sin_half);
+            let mut o = [[0.0f64; BATCH]; 4];
+            for i in 0..len {
+                let a = NodeAngles::from_vectors(
+                    c,
+                    [h[0][i], h[1][i], h[2][i]],
+                    [e1[0][i], e1[1][i], e1[2][i]],
+                    [e2[0][i], e2[1][i], e2[2][i]],
+                );
+                o[0][i] = if a.coplanar { 1.0 } else { 0.0 };
+                (o[1][i], o[2][i], o[3][i]) = (a.u_node_chaser_rad, a.sigma_rad, a.sin_half);
+            }
+            out.extend((0..len).map(|i| NodeAngles {
+                coplanar: o[0][i] > 0.5,
+                u_node_chaser_rad: o[1][i],
+                sigma_rad: o[2][i],
+                sin_half: o[3][i],
+            }));
         }
-        out.extend((0..len).map(|i| NodeAngles {
-            coplanar: o[0][i] > 0.5,
-            u_node_chaser_rad: o[1][i],
-            sigma_rad: o[2][i],
-            sin_half: o[3][i],
-        }));
     }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn batch_avx2(c: &PlaneFrame, planes: &FrameSoa, out: &mut Vec<NodeAngles>) {
-    batch_body(c, planes, out)
 }
 
 /// Plane frames as structure of arrays (component k of h, e1, e2 in `h[k]`, `e1[k]`,
@@ -464,37 +453,26 @@ pub fn sin_cos_batch(x: &[f64], sin: &mut [f64], cos: &mut [f64]) {
         x.len() == sin.len() && x.len() == cos.len(),
         "sin_cos_batch lengths"
     );
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2 (checked just above).
-        unsafe { sin_cos_avx2(x, sin, cos) };
-        return;
-    }
-    sin_cos_body(x, sin, cos)
+    sin_cos_any(x, sin, cos)
 }
 
-#[inline(always)]
-fn sin_cos_body(x: &[f64], sin: &mut [f64], cos: &mut [f64]) {
-    let n = x.len();
-    let (sin, cos) = (&mut sin[..n], &mut cos[..n]);
-    let mut far = false;
-    for i in 0..n {
-        (sin[i], cos[i]) = sin_cos(x[i]);
-        far |= x[i].abs() > SIN_COS_MAX_ARG;
-    }
-    if far {
+avx2_or_plain! {
+    fn sin_cos_any(x: &[f64], sin: &mut [f64], cos: &mut [f64]) {
+        let n = x.len();
+        let (sin, cos) = (&mut sin[..n], &mut cos[..n]);
+        let mut far = false;
         for i in 0..n {
-            if x[i].abs() > SIN_COS_MAX_ARG {
-                (sin[i], cos[i]) = x[i].sin_cos();
+            (sin[i], cos[i]) = sin_cos(x[i]);
+            far |= x[i].abs() > SIN_COS_MAX_ARG;
+        }
+        if far {
+            for i in 0..n {
+                if x[i].abs() > SIN_COS_MAX_ARG {
+                    (sin[i], cos[i]) = x[i].sin_cos();
+                }
             }
         }
     }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn sin_cos_avx2(x: &[f64], sin: &mut [f64], cos: &mut [f64]) {
-    sin_cos_body(x, sin, cos)
 }
 
 /// A circular orbit (r, i, Ω, u₀) with u(t) = u₀ + n t (spec §2).
