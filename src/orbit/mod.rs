@@ -309,8 +309,14 @@ pub struct FrameSoa {
 
 impl FrameSoa {
     /// The columns of `frames`.
-    pub fn new<'a>(frames: impl IntoIterator<Item = &'a PlaneFrame>) -> Self {
-        let mut s = FrameSoa::default();
+    pub fn new<'a>(frames: impl ExactSizeIterator<Item = &'a PlaneFrame>) -> Self {
+        let n = frames.len();
+        let col = || std::array::from_fn(|_| Vec::with_capacity(n));
+        let mut s = FrameSoa {
+            h: col(),
+            e1: col(),
+            e2: col(),
+        };
         for f in frames {
             for (col, v) in [(&mut s.h, &f.h), (&mut s.e1, &f.e1), (&mut s.e2, &f.e2)] {
                 col[0].push(v.x);
@@ -693,7 +699,7 @@ mod tests {
         let a = NodeAngles::between(&f, &f);
         assert!(a.coplanar && a.sin_half == 0.0 && a.sigma_rad == 0.0);
         // the batch gives the same bits as one pair at a time (the sweep and the row rely on it)
-        let soa = FrameSoa::new(&frames[..1000]);
+        let soa = FrameSoa::new(frames[..1000].iter());
         let mut out = Vec::new();
         for c in &frames[..20] {
             NodeAngles::batch(c, &soa, &mut out);
