@@ -8,9 +8,9 @@
 //!
 //! [`run`] is the only entry: it runs `task` on the calling thread and on every helper, and
 //! returns when all have finished. The process has one set of helpers (as many as rayon's
-//! thread count at first use, less the caller); a call that finds them busy (another thread stepping its
-//! own vectorized env, or a nested call) runs `task` on the caller alone, which gives the same
-//! results because the task divides its work dynamically.
+//! thread count at first use, less the caller); a call that finds them busy (another thread
+//! stepping its own vectorized env, or a nested call) runs `task` on the caller alone, which
+//! gives the same results because the task divides its work dynamically.
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
@@ -38,11 +38,6 @@ struct TaskPtr(*const (dyn Fn(bool) + Sync));
 // SAFETY: the pointee is `Sync` and outlives its use (see `TaskPtr`).
 unsafe impl Send for TaskPtr {}
 
-struct Helper {
-    thread: Thread,
-    sleeping: AtomicBool,
-}
-
 struct Pool {
     /// Taken by the caller of a round.
     busy: AtomicBool,
@@ -53,46 +48,42 @@ struct Pool {
     remaining: AtomicUsize,
     /// A helper's task panicked this round.
     panicked: AtomicBool,
-    helpers: OnceLock<Vec<Helper>>,
+    /// Per helper: parked, so the next round must unpark it.
+    sleeping: Vec<AtomicBool>,
+    /// The helper threads, helper i at index i (set once they are spawned).
+    threads: OnceLock<Vec<Thread>>,
 }
 
 fn pool() -> &'static Pool {
     static POOL: OnceLock<&'static Pool> = OnceLock::new();
     POOL.get_or_init(|| {
+        let n = rayon::current_num_threads().saturating_sub(1);
         let pool: &'static Pool = Box::leak(Box::new(Pool {
             busy: AtomicBool::new(false),
             epoch: AtomicU64::new(0),
             task: Mutex::new(None),
             remaining: AtomicUsize::new(0),
             panicked: AtomicBool::new(false),
-            helpers: OnceLock::new(),
+            sleeping: (0..n).map(|_| AtomicBool::new(false)).collect(),
+            threads: OnceLock::new(),
         }));
-        let n = rayon::current_num_threads().saturating_sub(1);
-        let helpers = (0..n)
-            .filter_map(|i| {
+        // a helper that cannot be spawned ends the list, so indices stay those of `sleeping`
+        let threads = (0..n)
+            .map_while(|i| {
                 std::thread::Builder::new()
                     .name(format!("adr-vec-env-{i}"))
                     .spawn(move || helper_loop(pool, i))
                     .ok()
-                    .map(|h| Helper {
-                        thread: h.thread().clone(),
-                        sleeping: AtomicBool::new(false),
-                    })
+                    .map(|h| h.thread().clone())
             })
             .collect();
-        let _ = pool.helpers.set(helpers);
+        let _ = pool.threads.set(threads);
         pool
     })
 }
 
 fn helper_loop(pool: &'static Pool, i: usize) {
-    let helpers = loop {
-        if let Some(h) = pool.helpers.get() {
-            break h;
-        }
-        std::thread::yield_now();
-    };
-    let me = &helpers[i];
+    let sleeping = &pool.sleeping[i];
     let spin = spin_time();
     // helpers are created before the first round, whenever this thread gets to run
     let mut seen = 0;
@@ -104,11 +95,11 @@ fn helper_loop(pool: &'static Pool, i: usize) {
             std::hint::spin_loop();
             spins = spins.wrapping_add(1);
             if spins.is_multiple_of(64) && idle.elapsed() >= spin {
-                me.sleeping.store(true, Ordering::SeqCst);
+                sleeping.store(true, Ordering::SeqCst);
                 while pool.epoch.load(Ordering::SeqCst) == seen {
                     std::thread::park();
                 }
-                me.sleeping.store(false, Ordering::SeqCst);
+                sleeping.store(false, Ordering::SeqCst);
             }
         }
         seen = pool.epoch.load(Ordering::Acquire);
@@ -153,8 +144,8 @@ impl Drop for RoundGuard {
 /// If a helper's call panicked (after every call has returned).
 pub(crate) fn run(task: &(dyn Fn(bool) + Sync)) {
     let pool = pool();
-    let helpers = pool.helpers.get().map_or(&[][..], Vec::as_slice);
-    if helpers.is_empty()
+    let threads = pool.threads.get().map_or(&[][..], Vec::as_slice);
+    if threads.is_empty()
         || pool
             .busy
             .compare_exchange(false, true, Ordering::Acquire, Ordering::Relaxed)
@@ -168,12 +159,12 @@ pub(crate) fn run(task: &(dyn Fn(bool) + Sync)) {
     let ptr: *const (dyn Fn(bool) + Sync + 'static) = unsafe { std::mem::transmute(ptr) };
     *pool.task.lock().unwrap_or_else(|e| e.into_inner()) = Some(TaskPtr(ptr));
     pool.panicked.store(false, Ordering::Relaxed);
-    pool.remaining.store(helpers.len(), Ordering::Release);
+    pool.remaining.store(threads.len(), Ordering::Release);
     let guard = RoundGuard(pool);
     pool.epoch.fetch_add(1, Ordering::SeqCst);
-    for h in helpers {
-        if h.sleeping.swap(false, Ordering::SeqCst) {
-            h.thread.unpark();
+    for (sleeping, t) in pool.sleeping.iter().zip(threads) {
+        if sleeping.swap(false, Ordering::SeqCst) {
+            t.unpark();
         }
     }
     task(true);

@@ -45,7 +45,7 @@ impl OffsetSoa {
         n_off.next_multiple_of(LANES)
     }
 
-    /// `n` entries, to be filled with [`set`](Self::set).
+    /// `n` entries, all zero (invalid), to be filled with [`fill_radii`].
     pub(crate) fn zeroed(n: usize) -> Self {
         let v = || vec![0.0; n];
         OffsetSoa {
@@ -355,7 +355,8 @@ const FIXED_AT: usize = LANES;
 
 #[inline(always)]
 fn wrap(x: f64) -> f64 {
-    // = orbit::wrap_fast(x, 2π, 1/2π): its truncate-and-correct is floor
+    // = orbit::wrap_fast(x, 2π, 1/2π): its truncate-and-correct is floor, which vectorises
+    // here (AVX2 rounds in one instruction) but is a libm call in baseline x86-64 scalar code
     let q = (x * INV_TWO_PI).floor();
     let r = x - TWO_PI * q;
     if r < 0.0 {

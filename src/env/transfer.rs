@@ -255,6 +255,12 @@ pub fn return_dv_lower_bound(p: &Physics, o: &CircularOrbit) -> f64 {
         + 2.0 * orbit::mean_motion(p.mu, s.r_km) * p.se_semi_major_km
 }
 
+/// The two phasing radii that depend on the chaser (candidates 0 and 1), km: the co-elliptic
+/// fraction of the gap from `ra` to `rt`, and direct (`ra` itself).
+fn chaser_phasing_radii(p: &Physics, ra: f64, rt: f64) -> [f64; 2] {
+    [ra + p.coe_fraction * (rt - ra), ra]
+}
+
 /// Static data of one object (debris or station).
 #[derive(Clone, Debug)]
 pub struct ObjectStatic {
@@ -522,7 +528,7 @@ impl FieldTables {
         let tb = &self.objects[b];
         let rt = tb.orbit.r_km;
         out.resize(2);
-        let radii = [ra + p.coe_fraction * (rt - ra), ra];
+        let radii = chaser_phasing_radii(p, ra, rt);
         fill_radii(&TargetTerms::new(p, tb), 0.0, &radii, false, out, 0);
     }
 
@@ -536,8 +542,7 @@ impl FieldTables {
         let ra = self.objects[a].orbit.r_km;
         let rt = self.objects[b].orbit.r_km;
         let r_p = match o % c_n {
-            0 => ra + p.coe_fraction * (rt - ra),
-            1 => ra,
+            c @ (0 | 1) => chaser_phasing_radii(p, ra, rt)[c],
             c => self.soa.r_p[b * OffsetSoa::stride(p.offsets_km.len()) + c - 2],
         };
         (r_p, mode)
@@ -595,9 +600,8 @@ impl FieldTables {
                     dv_b: c.dv_b,
                 });
             };
-            // the two chaser-dependent radii: co-elliptic fraction of the gap, and direct
             let tt = TargetTerms::new(p, tb);
-            for rp in [ra + p.coe_fraction * (tb.orbit.r_km - ra), ra] {
+            for rp in chaser_phasing_radii(p, ra, tb.orbit.r_km) {
                 push(&tt.radius(rp, false));
             }
             for i in b * stride..b * stride + n_off {

@@ -176,8 +176,9 @@ impl VecEnv {
     ///
     /// The calling thread takes environments one at a time from the front of the batch and
     /// helper threads (rayon's thread count less one, spinning for 200 µs between steps, see
-    /// `src/env/helper.rs`; `ADR_HELPER_SPIN_US` changes the spin) from the back, until they meet: the load balances, and an environment mostly
-    /// stays on the same core from step to step. Each environment is stepped by exactly one
+    /// `src/env/helper.rs`; `ADR_HELPER_SPIN_US` changes the spin) from the back, until they
+    /// meet: the load balances, and an environment mostly stays on the same core from step to
+    /// step. Each environment is stepped by exactly one
     /// thread, so results do not depend on the thread count.
     ///
     /// # Panics
@@ -241,11 +242,10 @@ impl VecEnv {
             }
         };
         super::helper::run(&drain);
-        let done: Vec<EpisodeStats> = jobs
-            .into_iter()
-            .filter_map(|j| j.into_inner().expect("vec env job").done)
-            .collect();
-        self.finished.extend(done);
+        self.finished.extend(
+            jobs.into_iter()
+                .filter_map(|j| j.into_inner().expect("vec env job").done),
+        );
     }
 
     /// Capture every environment's state and the running episode sums.

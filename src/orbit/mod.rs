@@ -202,14 +202,6 @@ pub struct NodeAngles {
 }
 
 impl NodeAngles {
-    /// Two planes that are one: no relative node.
-    pub const COPLANAR: NodeAngles = NodeAngles {
-        coplanar: true,
-        u_node_chaser_rad: 0.0,
-        sigma_rad: 0.0,
-        sin_half: 0.0,
-    };
-
     /// Angles from the chaser frame `c` to the target frame `t`.
     #[inline]
     pub fn between(c: &PlaneFrame, t: &PlaneFrame) -> Self {
