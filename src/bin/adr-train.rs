@@ -60,6 +60,16 @@ fn find_config(p: &Path) -> PathBuf {
     if c.exists() { c } else { p.to_path_buf() }
 }
 
+/// `iters` whole training iterations (rollout + update) of `cfg`, writing no files.
+fn dry_run(cfg: &TrainConfig, iters: u64) -> Result<train::TrainSummary> {
+    let opts = TrainOptions {
+        max_iterations: Some(iters),
+        dry: true,
+        ..Default::default()
+    };
+    Ok(train::train(cfg, &opts)?)
+}
+
 fn bench() -> Result<()> {
     // Whole training iterations (rollout + update), no files written. SB3's defaults are
     // n_steps 2048 with one env; we collect the same 2048 steps as 16 envs × 128 steps.
@@ -71,18 +81,15 @@ fn bench() -> Result<()> {
             cfg.ppo.n_steps = 128;
             cfg.ppo.batch_size = batch;
             let iters = 2;
-            let opts = TrainOptions {
-                max_iterations: Some(iters),
-                dry: true,
-                ..Default::default()
-            };
-            let s = train::train(&cfg, &opts)?;
+            let s = dry_run(&cfg, iters)?;
             // 2·MACs per row forward, ×3 for forward + backward, every row of every epoch
-            let rows = (cfg.ppo.n_steps * cfg.ppo.n_envs * cfg.ppo.n_epochs) as f64 * iters as f64;
+            let steps = cfg.ppo.n_steps * cfg.ppo.n_envs;
+            let rows = (steps * cfg.ppo.n_epochs) as f64 * iters as f64;
             let flop = 2.0 * s.model.macs() as f64 * 3.0 * rows;
             println!(
-                "{kind:?} batch {batch:4}: {:6.0} steps/s (2 iterations × 2048 steps, 10 epochs); rollout {:.2} s, update {:.2} s = {:.1} GFLOP/s",
+                "{kind:?} batch {batch:4}: {:6.0} steps/s ({iters} iterations × {steps} steps, {} epochs); rollout {:.2} s, update {:.2} s = {:.1} GFLOP/s",
                 s.global_step as f64 / s.seconds,
+                cfg.ppo.n_epochs,
                 s.rollout_seconds,
                 s.update_seconds,
                 flop / s.update_seconds / 1e9
@@ -94,12 +101,7 @@ fn bench() -> Result<()> {
     if let Ok(text) = std::fs::read_to_string(&path) {
         let cfg = TrainConfig::from_toml(&text, &path)?;
         let iters = 3;
-        let opts = TrainOptions {
-            max_iterations: Some(iters),
-            dry: true,
-            ..Default::default()
-        };
-        let s = train::train(&cfg, &opts)?;
+        let s = dry_run(&cfg, iters)?;
         let sps = s.global_step as f64 / s.seconds;
         println!(
             "{}: {sps:6.0} steps/s ({iters} iterations, batch {}, {} epochs, {} grad shards); 1 M steps ≈ {:.1} min",
