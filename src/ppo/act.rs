@@ -19,9 +19,9 @@ const SATURATE: f32 = 9.0;
 const TINY: f32 = 4e-4;
 
 /// tanh(x) for one f32: a [13/6] odd rational approximation on [−7.9053, 7.9053] (the form used
-/// by Eigen and XLA), clamped outside and ±1 from |x| = 9. Branch-free so that loops over slices vectorise. Its error
-/// against the f64 tanh is below 5·10⁻⁷, absolute and relative (libm's `tanhf`: 1·10⁻⁷); see the
-/// tests.
+/// by Eigen and XLA), clamped outside and ±1 from |x| = 9. Branch-free so that loops over
+/// slices vectorise. Its error against the f64 tanh is below 5·10⁻⁷, absolute and relative
+/// (libm's `tanhf`: 1·10⁻⁷); see the tests.
 #[inline]
 #[allow(clippy::excessive_precision)] // the published coefficients, as printed
 pub fn tanh_f32(x: f32) -> f32 {
@@ -123,25 +123,16 @@ mod tests {
         let w: Vec<f32> = (0..64).map(|i| 1.0 + 0.01 * i as f32).collect();
         let mk = || Tensor::<2>::from_data(TensorData::new(xs.clone(), [8, 8]), &d).require_grad();
         let wt = Tensor::<2>::from_data(TensorData::new(w.clone(), [8, 8]), &d);
-        let (a, b) = (mk(), mk());
-        let ya = tanh(a.clone());
-        let yb = activation::tanh(b.clone());
-        let va: Vec<f32> = ya.clone().into_data().try_into_vec::<f32>().unwrap();
-        let vb: Vec<f32> = yb.clone().into_data().try_into_vec::<f32>().unwrap();
-        let ga = (ya * wt.clone()).sum().backward();
-        let gb = (yb * wt).sum().backward();
-        let ga: Vec<f32> = a
-            .grad(&ga)
-            .unwrap()
-            .into_data()
-            .try_into_vec::<f32>()
-            .unwrap();
-        let gb: Vec<f32> = b
-            .grad(&gb)
-            .unwrap()
-            .into_data()
-            .try_into_vec::<f32>()
-            .unwrap();
+        let vec = |t: Tensor<2>| t.into_data().try_into_vec::<f32>().unwrap();
+        // values and d/dx of sum(w · f(x)) for one tanh implementation
+        let run = |f: fn(Tensor<2>) -> Tensor<2>| {
+            let x = mk();
+            let y = f(x.clone());
+            let g = (y.clone() * wt.clone()).sum().backward();
+            (vec(y), vec(x.grad(&g).unwrap()))
+        };
+        let (va, ga) = run(tanh);
+        let (vb, gb) = run(activation::tanh);
         for i in 0..64 {
             assert!(
                 (va[i] - vb[i]).abs() <= 5e-7,

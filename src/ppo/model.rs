@@ -10,10 +10,10 @@
 use burn::module::{Module, Param};
 use burn::nn::Linear;
 use burn::tensor::{Device, Tensor, TensorData, activation};
-
-use crate::ppo::act;
 use nalgebra::DMatrix;
 use rand::Rng;
+
+use crate::ppo::act;
 
 use crate::ppo::config::{Activation, PolicyConfig, PolicyKind};
 
