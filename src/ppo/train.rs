@@ -530,11 +530,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
                 clip_global_norm(&mut gp, &ids, p.max_grad_norm);
                 model = optim.step(lr, model, gp);
                 grad_steps += 1;
-                stats_sum.loss += st.loss;
-                stats_sum.policy_gradient_loss += st.policy_gradient_loss;
-                stats_sum.value_loss += st.value_loss;
-                stats_sum.entropy_loss += st.entropy_loss;
-                stats_sum.clip_fraction += st.clip_fraction;
+                stats_sum.add_scaled(&st, 1.0);
                 n_stats += 1;
             }
         }

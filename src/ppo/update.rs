@@ -86,6 +86,18 @@ pub struct LossStats {
     pub clip_fraction: f64,
 }
 
+impl LossStats {
+    /// Add `w` times every statistic of `o` (weighted sums and means of minibatches).
+    pub fn add_scaled(&mut self, o: &LossStats, w: f64) {
+        self.loss += w * o.loss;
+        self.policy_gradient_loss += w * o.policy_gradient_loss;
+        self.value_loss += w * o.value_loss;
+        self.entropy_loss += w * o.entropy_loss;
+        self.approx_kl += w * o.approx_kl;
+        self.clip_fraction += w * o.clip_fraction;
+    }
+}
+
 impl Loss {
     /// Read the scalars (one device read for all six).
     pub fn stats(&self) -> LossStats {
@@ -282,12 +294,7 @@ pub fn sharded_grads(
         .collect();
     let mut st = LossStats::default();
     for (s, _, w) in &outs {
-        st.loss += w * s.loss;
-        st.policy_gradient_loss += w * s.policy_gradient_loss;
-        st.value_loss += w * s.value_loss;
-        st.entropy_loss += w * s.entropy_loss;
-        st.approx_kl += w * s.approx_kl;
-        st.clip_fraction += w * s.clip_fraction;
+        st.add_scaled(s, *w);
     }
     let (first, rest) = outs.split_at_mut(1);
     let acc = &mut first[0].1;
