@@ -1,57 +1,636 @@
-//! Turning a command-line planner name into a concrete planner factory. This is
-//! the one place that names every kind of planner; the evaluator itself does not.
+//! The planner registry: turns a planner spec (`beam:width=64`, or a table of a
+//! planners TOML file) into a concrete planner factory. This is the one place
+//! that names every kind of planner; the evaluator itself does not.
+//!
+//! # Syntax
+//!
+//! `NAME[:KEY=VALUE[,KEY=VALUE...]]`; several planners are separated by commas,
+//! and a comma-separated item of the form `KEY=VALUE` belongs to the planner
+//! before it: `--planners greedy-ratio,beam:width=64,top_k=8,puct:sims=200,c=1.25`.
+//! No character of it needs quoting in a POSIX shell. Unknown or ill-typed
+//! parameters are errors that name the planner and the parameter. A planner
+//! that needs a network takes a checkpoint: `policy=checkpoints/objectwise-randomized`.
+//!
+//! The label of a planner in tables is its name followed by its non-default
+//! parameters in a fixed order (`beam:width=64`), so two configurations of one
+//! planner are two rows. See [`PLANNERS`] for every planner and parameter.
+
+use std::collections::HashMap;
+use std::fmt::Display;
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+use std::sync::Arc;
 
 use crate::baselines::{Greedy, NaiveDv, RandomValid, Rollout, Score};
 use crate::error::{Error, Result};
-use crate::eval::{FnFactory, PlannerFactory};
 use crate::mcts::{Mcts, MctsConfig, RolloutPolicy};
+use crate::planner::{FnFactory, NetSource, Planner, PlannerFactory};
+use crate::search::{
+    Backup, BaseSpec, Beam, BeamConfig, PolicyRollout, Puct, PuctConfig, RolloutConfig, RootRule,
+};
 
-/// The planner names `adr-eval --planners` accepts.
-pub const PLANNER_NAMES: [&str; 10] = [
-    "greedy-ratio",
-    "greedy-dv",
-    "greedy-time",
-    "greedy-dv-naive",
-    "rollout",
-    "random",
-    "mcts",
-    "mcts-greedy",
-    "mcts-minmax",
-    "mcts-greedy-minmax",
+/// Every planner name with its parameters (and their defaults), as `--help` and the README list them.
+pub const PLANNERS: [(&str, &str); 14] = [
+    (
+        "greedy-ratio",
+        "greedy by Δv/Δv_left + t/t_left, reserve-aware",
+    ),
+    ("greedy-dv", "greedy by Δv, reserve-aware"),
+    ("greedy-time", "greedy by transfer time, reserve-aware"),
+    (
+        "greedy-dv-naive",
+        "cheapest Δv; refuel only when nothing else is valid",
+    ),
+    ("random", "uniform valid action; seed=0"),
+    ("rollout", "one-step lookahead over greedy-ratio; top_k=8"),
+    (
+        "mcts",
+        "plain UCT; sims=200 (or --mcts-simulations), c=1.5, depth=15, rollout=uniform|greedy-ratio, minmax=false, reuse=false, seed=0",
+    ),
+    ("mcts-greedy", "mcts with rollout=greedy-ratio"),
+    ("mcts-minmax", "mcts with minmax=true"),
+    (
+        "mcts-greedy-minmax",
+        "mcts with rollout=greedy-ratio, minmax=true",
+    ),
+    (
+        "beam",
+        "beam search over partial plans; width=16, top_k=0 (all), dedup=true, base=greedy-ratio|greedy-dv|greedy-time, policy=CHECKPOINT (network completions instead of base)",
+    ),
+    (
+        "policy-rollout",
+        "one-step lookahead completed by a base policy; policy=CHECKPOINT (default: greedy-ratio), top_k=0 (all)",
+    ),
+    (
+        "puct",
+        "AlphaZero-style search; policy=CHECKPOINT (default: uniform prior, greedy values), sims=100, c=1.25, lambda=0, backup=max|mean, root=puct|gumbel, considered=16, gumbel_scale=1, reuse=true, seed=0",
+    ),
+    ("gumbel", "puct with root=gumbel"),
 ];
 
-/// The factory for planner `name` (see [`PLANNER_NAMES`]); MCTS variants start from `mcts`.
+/// One planner as written on the command line or in a planners file: a name and its parameters.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct PlannerSpec {
+    /// Planner name.
+    pub name: String,
+    /// `KEY=VALUE` pairs, in the order given.
+    pub params: Vec<(String, String)>,
+}
+
+impl PlannerSpec {
+    /// A spec without parameters.
+    pub fn named(name: &str) -> Self {
+        PlannerSpec {
+            name: name.to_string(),
+            params: Vec::new(),
+        }
+    }
+}
+
+fn parse_pair(planner: &str, item: &str) -> Result<(String, String)> {
+    let (k, v) = item.split_once('=').ok_or_else(|| {
+        Error::config(
+            format!("planner {planner}"),
+            format!("`{item}` is not KEY=VALUE"),
+        )
+    })?;
+    let k = k.trim();
+    if k.is_empty() {
+        return Err(Error::config(
+            format!("planner {planner}"),
+            format!("`{item}` has an empty parameter name"),
+        ));
+    }
+    Ok((k.to_string(), v.trim().to_string()))
+}
+
+/// Parse planner items (already split at commas, as `--planners a,b` gives them) into specs.
 ///
 /// # Errors
-/// [`Error::UnknownName`] for a name not in the list.
-pub fn planner_by_name(name: &str, mcts: &MctsConfig) -> Result<Box<dyn PlannerFactory>> {
-    let mc = |rollout: RolloutPolicy, normalize_q: bool| {
-        let cfg = MctsConfig {
-            rollout,
-            normalize_q,
-            ..mcts.clone()
+/// [`Error::Config`] for an empty name, a parameter before any planner, or an item that is not
+/// `KEY=VALUE` where one is expected.
+pub fn parse_planners<S: AsRef<str>>(items: &[S]) -> Result<Vec<PlannerSpec>> {
+    let mut out: Vec<PlannerSpec> = Vec::new();
+    for item in items {
+        let item = item.as_ref().trim();
+        if item.is_empty() {
+            continue;
+        }
+        let eq = item.find('=');
+        let colon = item.find(':');
+        let is_param = match (eq, colon) {
+            (Some(e), Some(c)) => e < c,
+            (Some(_), None) => true,
+            _ => false,
         };
-        Box::new(FnFactory::new(name, move || {
-            Box::new(Mcts::new(cfg.clone()))
-        })) as Box<dyn PlannerFactory>
+        if is_param {
+            let Some(last) = out.last_mut() else {
+                return Err(Error::config(
+                    "--planners",
+                    format!("parameter `{item}` comes before any planner name"),
+                ));
+            };
+            let p = parse_pair(&last.name, item)?;
+            last.params.push(p);
+            continue;
+        }
+        let (name, rest) = item.split_once(':').unwrap_or((item, ""));
+        let name = name.trim();
+        if name.is_empty() {
+            return Err(Error::config(
+                "--planners",
+                format!("`{item}` has no planner name"),
+            ));
+        }
+        let mut spec = PlannerSpec::named(name);
+        if !rest.trim().is_empty() {
+            spec.params.push(parse_pair(name, rest)?);
+        }
+        out.push(spec);
+    }
+    Ok(out)
+}
+
+/// Read a planners TOML file: an array of tables `[[planner]]`, each with `name` and the
+/// planner's parameters as keys (`width = 64`, `policy = "checkpoints/objectwise-randomized"`).
+///
+/// # Errors
+/// I/O, TOML syntax, or a table without a string `name`, each naming the file.
+pub fn read_planners_file(path: &Path) -> Result<Vec<PlannerSpec>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let bad = |m: String| Error::Toml {
+        path: path.to_path_buf(),
+        message: m,
     };
-    Ok(match name {
-        "greedy-ratio" => Box::new(FnFactory::new(name, || Box::new(Greedy(Score::Ratio)))),
-        "greedy-dv" => Box::new(FnFactory::new(name, || Box::new(Greedy(Score::Dv)))),
-        "greedy-time" => Box::new(FnFactory::new(name, || Box::new(Greedy(Score::Time)))),
-        "greedy-dv-naive" => Box::new(FnFactory::new(name, || Box::new(NaiveDv))),
-        "rollout" => Box::new(FnFactory::new(name, || Box::new(Rollout::default()))),
-        "random" => Box::new(FnFactory::new(name, || Box::new(RandomValid::new(0)))),
-        "mcts" => mc(mcts.rollout, mcts.normalize_q),
-        "mcts-greedy" => mc(RolloutPolicy::GreedyRatio, false),
-        "mcts-minmax" => mc(RolloutPolicy::Uniform, true),
-        "mcts-greedy-minmax" => mc(RolloutPolicy::GreedyRatio, true),
-        other => {
+    let doc: toml::Table = text
+        .parse()
+        .map_err(|e: toml::de::Error| bad(e.to_string()))?;
+    for k in doc.keys() {
+        if k != "planner" {
+            return Err(bad(format!(
+                "unknown key `{k}`; expected [[planner]] tables"
+            )));
+        }
+    }
+    let Some(list) = doc.get("planner") else {
+        return Err(bad("no [[planner]] tables".into()));
+    };
+    let list = list
+        .as_array()
+        .ok_or_else(|| bad("`planner` must be an array of tables ([[planner]])".into()))?;
+    list.iter()
+        .enumerate()
+        .map(|(i, t)| {
+            let t = t
+                .as_table()
+                .ok_or_else(|| bad(format!("planner #{}: not a table", i + 1)))?;
+            let name = t
+                .get("name")
+                .and_then(|v| v.as_str())
+                .ok_or_else(|| bad(format!("planner #{}: missing string `name`", i + 1)))?;
+            let mut spec = PlannerSpec::named(name);
+            for (k, v) in t {
+                if k == "name" {
+                    continue;
+                }
+                let s = match v {
+                    toml::Value::String(s) => s.clone(),
+                    toml::Value::Integer(x) => x.to_string(),
+                    toml::Value::Float(x) => x.to_string(),
+                    toml::Value::Boolean(x) => x.to_string(),
+                    other => {
+                        return Err(bad(format!(
+                            "planner #{} ({name}): `{k}` must be a string, number or boolean, not {}",
+                            i + 1,
+                            other.type_str()
+                        )));
+                    }
+                };
+                spec.params.push((k.clone(), s));
+            }
+            Ok(spec)
+        })
+        .collect()
+}
+
+/// Typed access to a spec's parameters that records what was asked (for unknown-key errors)
+/// and what differs from the defaults (for the label).
+struct Params<'a> {
+    spec: &'a PlannerSpec,
+    known: Vec<&'static str>,
+    label: Vec<String>,
+}
+
+impl<'a> Params<'a> {
+    fn new(spec: &'a PlannerSpec) -> Result<Self> {
+        for (i, (k, _)) in spec.params.iter().enumerate() {
+            if spec.params[..i].iter().any(|(k2, _)| k2 == k) {
+                return Err(Error::config(format!("{}.{k}", spec.name), "given twice"));
+            }
+        }
+        Ok(Params {
+            spec,
+            known: Vec::new(),
+            label: Vec::new(),
+        })
+    }
+
+    fn raw(&mut self, key: &'static str) -> Option<&'a str> {
+        self.known.push(key);
+        self.spec
+            .params
+            .iter()
+            .find(|(k, _)| k == key)
+            .map(|(_, v)| v.as_str())
+    }
+
+    fn err(&self, key: &str, msg: String) -> Error {
+        Error::config(format!("{}.{key}", self.spec.name), msg)
+    }
+
+    /// A parsed value, `default` when absent; its canonical form joins the label when it
+    /// differs from the default.
+    fn get<T: FromStr + Display + PartialEq>(
+        &mut self,
+        key: &'static str,
+        default: T,
+        what: &str,
+    ) -> Result<T> {
+        let Some(v) = self.raw(key) else {
+            return Ok(default);
+        };
+        let x: T = v
+            .parse()
+            .map_err(|_| self.err(key, format!("`{v}` is not {what}")))?;
+        if x != default {
+            self.label.push(format!("{key}={x}"));
+        }
+        Ok(x)
+    }
+
+    fn count(&mut self, key: &'static str, default: usize, min: usize) -> Result<usize> {
+        let x = self.get(key, default, "a whole number")?;
+        if x < min {
+            return Err(self.err(key, format!("must be at least {min}, got {x}")));
+        }
+        Ok(x)
+    }
+
+    fn real(&mut self, key: &'static str, default: f64, lo: f64, hi: f64) -> Result<f64> {
+        let x = self.get(key, default, "a number")?;
+        if !(x >= lo && x <= hi) {
+            return Err(self.err(key, format!("must lie in [{lo}, {hi}], got {x}")));
+        }
+        Ok(x)
+    }
+
+    fn flag(&mut self, key: &'static str, default: bool) -> Result<bool> {
+        let Some(v) = self.raw(key) else {
+            return Ok(default);
+        };
+        let x = match v {
+            "true" | "1" | "yes" | "on" => true,
+            "false" | "0" | "no" | "off" => false,
+            _ => return Err(self.err(key, format!("`{v}` is not true or false"))),
+        };
+        if x != default {
+            self.label.push(format!("{key}={x}"));
+        }
+        Ok(x)
+    }
+
+    /// One of `choices` (the first is the default).
+    fn choice<T: Copy>(&mut self, key: &'static str, choices: &[(&str, T)]) -> Result<T> {
+        let Some(v) = self.raw(key) else {
+            return Ok(choices[0].1);
+        };
+        let Some(i) = choices.iter().position(|(n, _)| *n == v) else {
+            let names: Vec<&str> = choices.iter().map(|c| c.0).collect();
+            return Err(self.err(key, format!("`{v}` is not one of {}", names.join(", "))));
+        };
+        if i != 0 {
+            self.label.push(format!("{key}={v}"));
+        }
+        Ok(choices[i].1)
+    }
+
+    /// The label, after checking that every given parameter is known.
+    fn finish(self) -> Result<String> {
+        if let Some((k, _)) = self
+            .spec
+            .params
+            .iter()
+            .find(|(k, _)| !self.known.contains(&k.as_str()))
+        {
             return Err(Error::UnknownName {
-                kind: "planner",
-                name: other.to_string(),
-                expected: PLANNER_NAMES.join(", "),
+                kind: "planner parameter",
+                name: format!("{}.{k}", self.spec.name),
+                expected: if self.known.is_empty() {
+                    format!("none (`{}` takes no parameters)", self.spec.name)
+                } else {
+                    self.known.join(", ")
+                },
             });
         }
+        Ok(if self.label.is_empty() {
+            self.spec.name.clone()
+        } else {
+            format!("{}:{}", self.spec.name, self.label.join(","))
+        })
+    }
+}
+
+/// Builds planner factories from specs, loading each checkpoint once.
+pub struct Registry {
+    mcts: MctsConfig,
+    nets: HashMap<PathBuf, Arc<dyn NetSource>>,
+    load: Box<dyn Fn(&Path) -> Result<Arc<dyn NetSource>>>,
+}
+
+impl Registry {
+    /// A registry whose `mcts` planners start from `mcts` and whose checkpoints load with `load`
+    /// (the bins pass `ppo::agent::checkpoint_net`).
+    pub fn new(
+        mcts: MctsConfig,
+        load: impl Fn(&Path) -> Result<Arc<dyn NetSource>> + 'static,
+    ) -> Self {
+        Registry {
+            mcts,
+            nets: HashMap::new(),
+            load: Box::new(load),
+        }
+    }
+
+    fn net(&mut self, p: &mut Params<'_>, required: bool) -> Result<Option<Arc<dyn NetSource>>> {
+        let Some(path) = p.raw("policy") else {
+            if required {
+                return Err(p.err(
+                    "policy",
+                    "is required (a checkpoint directory, e.g. policy=checkpoints/objectwise-randomized)"
+                        .into(),
+                ));
+            }
+            return Ok(None);
+        };
+        let key = PathBuf::from(path);
+        let net = match self.nets.get(&key) {
+            Some(n) => n.clone(),
+            None => {
+                let n = (self.load)(&key)
+                    .map_err(|e| p.err("policy", format!("cannot load `{path}`: {e}")))?;
+                self.nets.insert(key, n.clone());
+                n
+            }
+        };
+        p.label.push(format!("policy={}", net.name()));
+        Ok(Some(net))
+    }
+
+    /// The factory for `spec`.
+    ///
+    /// # Errors
+    /// [`Error::UnknownName`] for an unknown planner or parameter, [`Error::Config`] for a
+    /// malformed value or a missing checkpoint, naming the planner and parameter.
+    pub fn build(&mut self, spec: &PlannerSpec) -> Result<Box<dyn PlannerFactory>> {
+        let mut p = Params::new(spec)?;
+        let fixed =
+            |p: Params<'_>, make: fn() -> Box<dyn Planner>| -> Result<Box<dyn PlannerFactory>> {
+                Ok(Box::new(FnFactory::new(p.finish()?, make)))
+            };
+        match spec.name.as_str() {
+            "greedy-ratio" => fixed(p, || Box::new(Greedy(Score::Ratio))),
+            "greedy-dv" => fixed(p, || Box::new(Greedy(Score::Dv))),
+            "greedy-time" => fixed(p, || Box::new(Greedy(Score::Time))),
+            "greedy-dv-naive" => fixed(p, || Box::new(NaiveDv)),
+            "random" => {
+                let seed: u64 = p.get("seed", 0, "a whole number")?;
+                Ok(Box::new(FnFactory::new(p.finish()?, move || {
+                    Box::new(RandomValid::new(seed))
+                })))
+            }
+            "rollout" => {
+                let top_k = p.count("top_k", 8, 1)?;
+                Ok(Box::new(FnFactory::new(p.finish()?, move || {
+                    Box::new(Rollout {
+                        score: Score::Ratio,
+                        top_k,
+                    })
+                })))
+            }
+            "mcts" | "mcts-greedy" | "mcts-minmax" | "mcts-greedy-minmax" => {
+                let greedy = spec.name.contains("greedy");
+                let minmax = spec.name.contains("minmax");
+                let base = &self.mcts;
+                let roll = if greedy {
+                    [
+                        ("greedy-ratio", RolloutPolicy::GreedyRatio),
+                        ("uniform", RolloutPolicy::Uniform),
+                    ]
+                } else {
+                    [
+                        ("uniform", RolloutPolicy::Uniform),
+                        ("greedy-ratio", RolloutPolicy::GreedyRatio),
+                    ]
+                };
+                let cfg = MctsConfig {
+                    simulations: p.count("sims", base.simulations, 1)?,
+                    exploration: p.real("c", base.exploration, 0.0, 1e6)?,
+                    rollout_depth: p.count("depth", base.rollout_depth, 0)?,
+                    rollout: p.choice("rollout", &roll)?,
+                    normalize_q: p.flag("minmax", minmax)?,
+                    reuse_tree: p.flag("reuse", base.reuse_tree)?,
+                    seed: p.get("seed", base.seed, "a whole number")?,
+                };
+                cfg.validate()?;
+                Ok(Box::new(FnFactory::new(p.finish()?, move || {
+                    Box::new(Mcts::new(cfg.clone()))
+                })))
+            }
+            "beam" => {
+                let d = BeamConfig::default();
+                let width = p.count("width", d.width, 1)?;
+                let top_k = p.count("top_k", d.top_k, 0)?;
+                let dedup = p.flag("dedup", d.dedup)?;
+                let score = p.choice(
+                    "base",
+                    &[
+                        ("greedy-ratio", Score::Ratio),
+                        ("greedy-dv", Score::Dv),
+                        ("greedy-time", Score::Time),
+                    ],
+                )?;
+                let net = self.net(&mut p, false)?;
+                let base = net.clone().map_or(BaseSpec::Greedy(score), BaseSpec::Net);
+                let cfg = BeamConfig {
+                    width,
+                    top_k,
+                    dedup,
+                    base,
+                };
+                with_net(
+                    FnFactory::new(p.finish()?, move || Box::new(Beam::new(cfg.clone()))),
+                    net,
+                )
+            }
+            "policy-rollout" => {
+                let top_k = p.count("top_k", 0, 0)?;
+                let net = self.net(&mut p, false)?;
+                let base = net
+                    .clone()
+                    .map_or(BaseSpec::Greedy(Score::Ratio), BaseSpec::Net);
+                let cfg = RolloutConfig { top_k, base };
+                with_net(
+                    FnFactory::new(p.finish()?, move || {
+                        Box::new(PolicyRollout::new(cfg.clone()))
+                    }),
+                    net,
+                )
+            }
+            "puct" | "gumbel" => {
+                let d = PuctConfig::default();
+                let net = self.net(&mut p, false)?;
+                let roots = if spec.name == "gumbel" {
+                    [("gumbel", RootRule::Gumbel), ("puct", RootRule::Puct)]
+                } else {
+                    [("puct", RootRule::Puct), ("gumbel", RootRule::Gumbel)]
+                };
+                let cfg = PuctConfig {
+                    simulations: p.count("sims", d.simulations, 1)?,
+                    c_puct: p.real("c", d.c_puct, 0.0, 1e6)?,
+                    lambda: p.real("lambda", d.lambda, 0.0, 1.0)?,
+                    backup: p.choice("backup", &[("max", Backup::Max), ("mean", Backup::Mean)])?,
+                    root: p.choice("root", &roots)?,
+                    considered: p.count("considered", d.considered, 1)?,
+                    gumbel_scale: p.real("gumbel_scale", d.gumbel_scale, 0.0, 1e6)?,
+                    c_visit: d.c_visit,
+                    c_scale: d.c_scale,
+                    reuse: p.flag("reuse", d.reuse)?,
+                    seed: p.get("seed", d.seed, "a whole number")?,
+                    net: net.clone(),
+                };
+                with_net(
+                    FnFactory::new(p.finish()?, move || Box::new(Puct::new(cfg.clone()))),
+                    net,
+                )
+            }
+            other => Err(Error::UnknownName {
+                kind: "planner",
+                name: other.to_string(),
+                expected: PLANNERS.map(|p| p.0).join(", "),
+            }),
+        }
+    }
+}
+
+fn with_net<F: Fn() -> Box<dyn Planner> + Send + Sync + 'static>(
+    f: FnFactory<F>,
+    net: Option<Arc<dyn NetSource>>,
+) -> Result<Box<dyn PlannerFactory>> {
+    Ok(match net {
+        Some(n) => Box::new(f.with_check(move |cfg| n.check(cfg))),
+        None => Box::new(f),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn no_nets(_: &Path) -> Result<Arc<dyn NetSource>> {
+        Err(Error::Other("no checkpoints in this test".into()))
+    }
+
+    fn labels(items: &[&str]) -> Result<Vec<String>> {
+        let mut r = Registry::new(MctsConfig::default(), no_nets);
+        parse_planners(items)?
+            .iter()
+            .map(|s| r.build(s).map(|f| f.label()))
+            .collect()
+    }
+
+    #[test]
+    fn commas_continue_the_previous_planner() {
+        let specs = parse_planners(&[
+            "greedy-ratio",
+            "beam:width=64",
+            "top_k=8",
+            "puct:sims=200",
+            "c=1.25",
+        ])
+        .unwrap();
+        assert_eq!(specs.len(), 3);
+        assert_eq!(
+            specs[1].params,
+            vec![("width".into(), "64".into()), ("top_k".into(), "8".into())]
+        );
+        assert_eq!(specs[2].params[1], ("c".into(), "1.25".into()));
+    }
+
+    #[test]
+    fn labels_show_only_non_default_parameters() {
+        let l = labels(&[
+            "beam",
+            "beam:width=16",
+            "beam:width=64",
+            "top_k=8",
+            "mcts-greedy:rollout=greedy-ratio",
+        ])
+        .unwrap();
+        assert_eq!(l, ["beam", "beam", "beam:width=64,top_k=8", "mcts-greedy"]);
+        let l = labels(&["puct:backup=mean", "root=gumbel", "gumbel:root=gumbel"]).unwrap();
+        assert_eq!(l, ["puct:backup=mean,root=gumbel", "gumbel"]);
+    }
+
+    #[test]
+    fn bad_parameters_are_named() {
+        let e = labels(&["beam:widht=4"]).unwrap_err().to_string();
+        assert!(e.contains("beam.widht") && e.contains("width"), "{e}");
+        let e = labels(&["beam:width=wide"]).unwrap_err().to_string();
+        assert!(e.contains("beam.width") && e.contains("`wide`"), "{e}");
+        let e = labels(&["beam:width=0"]).unwrap_err().to_string();
+        assert!(e.contains("beam.width") && e.contains("at least 1"), "{e}");
+        let e = labels(&["puct:backup=median"]).unwrap_err().to_string();
+        assert!(e.contains("puct.backup") && e.contains("max, mean"), "{e}");
+        let e = labels(&["puct:lambda=2"]).unwrap_err().to_string();
+        assert!(e.contains("puct.lambda"), "{e}");
+        let e = labels(&["greedy-ratio:top_k=3"]).unwrap_err().to_string();
+        assert!(
+            e.contains("greedy-ratio.top_k") && e.contains("no parameters"),
+            "{e}"
+        );
+        let e = labels(&["beam:width=4", "width=5"])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("beam.width") && e.contains("twice"), "{e}");
+        let e = labels(&["width=5"]).unwrap_err().to_string();
+        assert!(e.contains("before any planner"), "{e}");
+        let e = labels(&["bean"]).unwrap_err().to_string();
+        assert!(e.contains("bean") && e.contains("beam"), "{e}");
+        let e = labels(&["policy-rollout:policy=nowhere/at-all"])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("policy-rollout.policy") && e.contains("nowhere/at-all"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn planners_file_gives_the_same_specs() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("planners.toml");
+        std::fs::write(
+            &p,
+            "[[planner]]\nname = \"beam\"\nwidth = 64\n\n[[planner]]\nname = \"puct\"\nc = 1.5\nreuse = false\n",
+        )
+        .unwrap();
+        let specs = read_planners_file(&p).unwrap();
+        assert_eq!(
+            specs,
+            parse_planners(&["beam:width=64", "puct:c=1.5", "reuse=false"]).unwrap()
+        );
+        std::fs::write(&p, "[[planner]]\nwidth = 64\n").unwrap();
+        let e = read_planners_file(&p).unwrap_err().to_string();
+        assert!(e.contains("planners.toml") && e.contains("name"), "{e}");
+    }
 }

@@ -3,7 +3,8 @@
 //! A servicer in low Earth orbit chooses which of N debris to rendezvous with,
 //! in what order, and when to refuel, under a Δv budget and a time limit. This
 //! crate holds the environment of `ADR_ENV_SPEC.md`, heuristic planners, plain
-//! UCT MCTS, a native MaskablePPO on burn, and an evaluator that compares them.
+//! UCT MCTS, search planners (beam, policy rollout, PUCT with a network), a
+//! native MaskablePPO on burn, and an evaluator that compares them.
 //!
 //! Module map (imports only point up the list):
 //!
@@ -11,11 +12,13 @@
 //! |---|---|---|
 //! | [`orbit`] | two-body maths, Hohmann, plane geometry | episodes, RNGs |
 //! | [`env`](mod@env) | the MDP, masks, observation, vectorized env, fields | tensors, burn |
-//! | [`planner`] | the `Planner` trait, episode runner | any concrete planner |
+//! | [`planner`] | the `Planner`, `PlannerFactory` and `PolicyNet` traits, episode runner | any concrete planner |
 //! | [`baselines`] | greedy / rollout / random heuristics | burn |
 //! | [`mcts`] | arena UCT search | burn |
+//! | [`search`] | beam search, policy rollout, PUCT / Gumbel search | burn, ppo |
 //! | [`ppo`] | MaskablePPO, policy networks, checkpoints (the only burn user) | eval |
-//! | [`eval`] | running planners on fixed cases, tables, CSV/JSON, plots | ppo, mcts |
+//! | [`eval`] | running planners on fixed cases, tables, CSV/JSON, plots, best-known plans | ppo, mcts, search |
+//! | [`agents`] | the planner registry (`beam:width=64`): names every planner | — |
 #![warn(missing_docs)]
 
 #[macro_use]
@@ -30,5 +33,6 @@ pub mod mcts;
 pub mod orbit;
 pub mod planner;
 pub mod ppo;
+pub mod search;
 
 pub use error::{Error, Result};

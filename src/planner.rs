@@ -1,8 +1,12 @@
 //! The one interface every planner implements: given the environment's state,
-//! choose an action. Heuristics, MCTS and PPO policies all implement it, and the
-//! evaluator runs anything that does.
+//! choose an action. Heuristics, MCTS, search and PPO policies all implement it,
+//! and the evaluator runs anything that does. Beside it: [`PlannerFactory`]
+//! (one planner per episode, shared across threads) and [`PolicyNet`], the
+//! batched network interface through which search uses a trained policy
+//! without importing burn (the `ppo` module implements it).
 
-use crate::env::{AdrEnv, PlaneMode};
+use crate::env::{AdrEnv, EnvConfig, PlaneMode};
+use crate::error::Result;
 
 /// A mission planner.
 pub trait Planner: Send {
@@ -12,6 +16,93 @@ pub trait Planner: Send {
     /// Choose an action for the current state; `None` when no action is valid.
     /// Must return only actions whose mask entry is true.
     fn act(&mut self, env: &AdrEnv) -> Option<usize>;
+}
+
+/// Builds one planner per episode; shared across threads.
+pub trait PlannerFactory: Send + Sync {
+    /// Label in tables and files (planner name with its non-default parameters, or checkpoint name).
+    fn label(&self) -> String;
+    /// A fresh planner.
+    fn build(&self) -> Box<dyn Planner>;
+    /// Check that the planner can act in environments of `cfg` (e.g. observation size).
+    ///
+    /// # Errors
+    /// An error naming the mismatch.
+    fn check(&self, _cfg: &EnvConfig) -> Result<()> {
+        Ok(())
+    }
+}
+
+/// A factory from a closure.
+pub struct FnFactory<F: Fn() -> Box<dyn Planner> + Send + Sync> {
+    label: String,
+    make: F,
+    check: Option<Box<dyn Fn(&EnvConfig) -> Result<()> + Send + Sync>>,
+}
+
+impl<F: Fn() -> Box<dyn Planner> + Send + Sync> FnFactory<F> {
+    /// Factory labelled `label` that calls `make`.
+    pub fn new(label: impl Into<String>, make: F) -> Self {
+        FnFactory {
+            label: label.into(),
+            make,
+            check: None,
+        }
+    }
+
+    /// The same factory with a [`PlannerFactory::check`].
+    pub fn with_check(
+        mut self,
+        check: impl Fn(&EnvConfig) -> Result<()> + Send + Sync + 'static,
+    ) -> Self {
+        self.check = Some(Box::new(check));
+        self
+    }
+}
+
+impl<F: Fn() -> Box<dyn Planner> + Send + Sync> PlannerFactory for FnFactory<F> {
+    fn label(&self) -> String {
+        self.label.clone()
+    }
+    fn build(&self) -> Box<dyn Planner> {
+        (self.make)()
+    }
+    fn check(&self, cfg: &EnvConfig) -> Result<()> {
+        self.check.as_ref().map_or(Ok(()), |c| c(cfg))
+    }
+}
+
+/// A trained policy-value network as search sees it: masked logits and values for a batch of
+/// observations. `ppo` implements it over its burn models; search never imports burn.
+pub trait PolicyNet: Send {
+    /// Evaluate `batch` observations laid out row-major in `obs` (`batch × obs_size`): `logits`
+    /// is cleared and filled with `batch × n_actions` values, `values` with `batch` value estimates.
+    fn evaluate(&mut self, obs: &[f32], batch: usize, logits: &mut Vec<f32>, values: &mut Vec<f32>);
+}
+
+/// Hands out [`PolicyNet`] instances (one per planner, so threads never share one); shared across
+/// threads. A loaded checkpoint is one.
+pub trait NetSource: Send + Sync {
+    /// Short name for labels (the checkpoint's run name).
+    fn name(&self) -> String;
+    /// A network to evaluate with.
+    fn instance(&self) -> Box<dyn PolicyNet>;
+    /// Check that the network fits environments of `cfg`.
+    ///
+    /// # Errors
+    /// An error naming the mismatch.
+    fn check(&self, cfg: &EnvConfig) -> Result<()>;
+}
+
+/// The valid action of highest logit (ties: the lowest index); `None` if nothing is valid.
+pub fn masked_argmax(logits: &[f32], mask: &[bool]) -> Option<usize> {
+    let mut best: Option<(f32, usize)> = None;
+    for a in valid_actions(mask) {
+        if best.is_none_or(|(b, _)| logits[a] > b) {
+            best = Some((logits[a], a));
+        }
+    }
+    best.map(|(_, a)| a)
 }
 
 /// One step of a recorded plan.
@@ -54,6 +145,9 @@ pub struct EpisodeOutcome {
     pub t_used_s: f64,
     /// The planner returned a masked action (a bug in the planner).
     pub invalid_action: bool,
+    /// The actions played, in order (the plan; the environment is deterministic, so replaying
+    /// them on the same case reproduces the episode).
+    pub actions: Vec<usize>,
 }
 
 /// Run `planner` on `env` from its current state to the end of the episode (at most 2N+2 steps).
@@ -72,6 +166,7 @@ pub fn run_episode(
             out.invalid_action = true;
             break;
         }
+        out.actions.push(a);
         out.reward += s.reward;
         out.dv_used_km_s += s.info.dv_used_km_s;
         if a < env.n_debris() {

@@ -34,9 +34,28 @@ enum Cmd {
         /// Skip the plots.
         #[arg(long)]
         no_plots: bool,
+        /// Best-known plans (`adr-eval best-known`) for the table's gap column.
+        #[arg(long)]
+        best_known: Option<PathBuf>,
     },
     /// Plot the learning curves (mean debris visited vs steps) of training runs.
     Curves(CurveArgs),
+    /// Build a best-known plans file from evaluation outputs: per case, the plan with the most
+    /// visits over every planner of the given directories (each plan is checked by replaying it).
+    BestKnown {
+        /// Output directories of evaluations (`cases.csv` of generated cases).
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Base seed of those cases.
+        #[arg(long, default_value_t = 1000)]
+        seed: u64,
+        /// Number of debris of those cases.
+        #[arg(long, default_value_t = 50)]
+        debris: usize,
+        /// The file to write.
+        #[arg(long, default_value = "results/best_known.csv")]
+        out: PathBuf,
+    },
 }
 
 #[derive(Args, Debug)]
@@ -58,9 +77,18 @@ struct RunArgs {
     /// checkpoints nor --planners, runs the study's comparison: the shipped checkpoints/nominal and
     /// checkpoints/randomized, mcts, greedy-ratio and rollout.
     checkpoints: Vec<PathBuf>,
-    /// Comma-separated planners (greedy-ratio, greedy-dv, greedy-time, greedy-dv-naive, rollout, random, mcts, mcts-greedy, mcts-minmax, mcts-greedy-minmax).
+    /// Planners, comma-separated, each NAME[:KEY=VALUE[,KEY=VALUE...]]; an item KEY=VALUE
+    /// belongs to the planner before it, e.g. `greedy-ratio,beam:width=64,top_k=8`. Names:
+    /// greedy-ratio, greedy-dv, greedy-time, greedy-dv-naive, random, rollout, mcts, mcts-greedy,
+    /// mcts-minmax, mcts-greedy-minmax, beam, policy-rollout, puct, gumbel (parameters: README).
     #[arg(long, value_delimiter = ',')]
     planners: Vec<String>,
+    /// A TOML file of planners: `[[planner]]` tables with `name` and parameters.
+    #[arg(long)]
+    planners_file: Option<PathBuf>,
+    /// Best-known plans (`adr-eval best-known`): adds the table's "gap to best known" column.
+    #[arg(long)]
+    best_known: Option<PathBuf>,
     /// Comma-separated scenarios: nominal, time, fuel.
     #[arg(long, value_delimiter = ',', default_value = "nominal,time,fuel")]
     scenarios: Vec<String>,
@@ -117,16 +145,30 @@ fn parse_shard(s: &str) -> Result<(usize, usize)> {
     Ok((i, n))
 }
 
+fn read_best(path: &std::path::Path) -> Result<Vec<eval::best::BestKnown>> {
+    eval::best::read_csv(path).with_context(|| format!("reading --best-known {}", path.display()))
+}
+
 fn write_outputs(
     out: &std::path::Path,
     results: &[eval::CaseResult],
     seed: u64,
     cases: usize,
     plots: bool,
+    best: Option<&[eval::best::BestKnown]>,
 ) -> Result<String> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    let summary = eval::summarize(results);
-    let table = eval::format_table(&summary);
+    let mut summary = eval::summarize(results);
+    let mut table = String::new();
+    if let Some(b) = best {
+        let beaten = eval::best::fill_gaps(&mut summary, results, b);
+        if beaten > 0 {
+            table = format!(
+                "NOTE: {beaten} results beat their best-known plan; rebuild it with `adr-eval best-known`.\n\n"
+            );
+        }
+    }
+    table.insert_str(0, &eval::format_table(&summary));
     adr::error::write_atomic(&out.join("table.md"), table.as_bytes())
         .context("writing table.md")?;
     report::write_cases_csv(&out.join("cases.csv"), results).context("writing cases.csv")?;
@@ -135,12 +177,13 @@ fn write_outputs(
         &report::SummaryFile {
             seed,
             cases,
-            summary,
+            summary: summary.clone(),
         },
     )
     .context("writing summary.json")?;
     if plots {
         eval::plot::write_all(out, results).context("writing plots")?;
+        eval::plot::write_quality_vs_compute(out, &summary).context("writing plots")?;
     }
     Ok(table)
 }
@@ -194,15 +237,50 @@ fn run(args: RunArgs) -> Result<()> {
                 .with_context(|| format!("loading checkpoint {}", ck.display()))?,
         );
     }
-    let names = if study_default {
-        ["mcts", "greedy-ratio", "rollout"]
-            .map(String::from)
-            .to_vec()
+    let mut specs = if study_default {
+        adr::agents::parse_planners(&["mcts", "greedy-ratio", "rollout"])?
     } else {
-        args.planners.clone()
+        adr::agents::parse_planners(&args.planners)?
     };
-    for name in &names {
-        planners.push(adr::agents::planner_by_name(name.trim(), &mcts)?);
+    if let Some(f) = &args.planners_file {
+        specs.extend(adr::agents::read_planners_file(f)?);
+    }
+    let mut registry = adr::agents::Registry::new(mcts, adr::ppo::agent::checkpoint_net);
+    for spec in &specs {
+        planners.push(registry.build(spec)?);
+    }
+    let labels: Vec<String> = planners.iter().map(|p| p.label()).collect();
+    for (i, l) in labels.iter().enumerate() {
+        if labels[..i].contains(l) {
+            bail!(
+                "two planners are labelled `{l}`: their rows would be pooled; give checkpoints distinct names with --label, or planners distinct parameters"
+            );
+        }
+    }
+    let best = args.best_known.as_deref().map(read_best).transpose()?;
+    if let Some(b) = &best {
+        for sc in &scenarios {
+            for c in &cases {
+                if let Some(row) = b
+                    .iter()
+                    .find(|r| r.scenario == sc.name() && r.case_index == c.index)
+                    && (row.seed != c.seed || row.debris != env.n_debris || c.field.is_some())
+                {
+                    bail!(
+                        "--best-known: its {} case {} was made for the field of seed {}; this run's case {} is {}",
+                        row.scenario,
+                        row.case_index,
+                        row.seed,
+                        c.index,
+                        if c.field.is_some() {
+                            "a CSV field".to_string()
+                        } else {
+                            format!("seed {}", c.seed)
+                        }
+                    );
+                }
+            }
+        }
     }
     let spec = eval::EvalSpec {
         env,
@@ -226,6 +304,7 @@ fn run(args: RunArgs) -> Result<()> {
         args.seed,
         total_cases,
         !args.no_plots,
+        best.as_deref(),
     )?;
     if let Some(t) = &args.trace {
         report::write_trace_csv(t, &ev.traces)
@@ -243,7 +322,12 @@ fn run(args: RunArgs) -> Result<()> {
     Ok(())
 }
 
-fn merge(dirs: &[PathBuf], out: &std::path::Path, plots: bool) -> Result<()> {
+fn merge(
+    dirs: &[PathBuf],
+    out: &std::path::Path,
+    plots: bool,
+    best: Option<&std::path::Path>,
+) -> Result<()> {
     let mut all = Vec::new();
     let mut meta: Option<report::SummaryFile> = None;
     for d in dirs {
@@ -258,8 +342,37 @@ fn merge(dirs: &[PathBuf], out: &std::path::Path, plots: bool) -> Result<()> {
     }
     let meta = meta.context("no shard directories given")?;
     let merged = eval::merge_results(all);
-    let table = write_outputs(out, &merged, meta.seed, meta.cases, plots)?;
+    let best = best.map(read_best).transpose()?;
+    let table = write_outputs(out, &merged, meta.seed, meta.cases, plots, best.as_deref())?;
     println!("{table}");
+    Ok(())
+}
+
+fn best_known(dirs: &[PathBuf], seed: u64, debris: usize, out: &std::path::Path) -> Result<()> {
+    let mut all = Vec::new();
+    for d in dirs {
+        let p = d.join("cases.csv");
+        all.extend(report::read_cases_csv(&p).with_context(|| format!("reading {}", p.display()))?);
+    }
+    let rows = eval::best::best_of(&all, |k| adr::env::case_seed(seed, k as u64), debris);
+    let env = adr::env::EnvConfig::default();
+    eval::best::verify(&rows, &env).context("checking the plans by replay")?;
+    eval::best::write_csv(out, &rows).with_context(|| format!("writing {}", out.display()))?;
+    let scen = rows.iter().fold(Vec::<&str>::new(), |mut v, r| {
+        if !v.contains(&r.scenario.as_str()) {
+            v.push(&r.scenario);
+        }
+        v
+    });
+    for s in scen {
+        let cell: Vec<_> = rows.iter().filter(|r| r.scenario == s).collect();
+        let mean = cell.iter().map(|r| r.visits as f64).sum::<f64>() / cell.len() as f64;
+        println!(
+            "{s}: {} cases, best-known mean {mean:.2} visits",
+            cell.len()
+        );
+    }
+    println!("wrote {} (every plan replayed and checked)", out.display());
     Ok(())
 }
 
@@ -287,7 +400,14 @@ fn main() {
             dirs,
             out,
             no_plots,
-        }) => merge(&dirs, &out, !no_plots),
+            best_known,
+        }) => merge(&dirs, &out, !no_plots, best_known.as_deref()),
+        Some(Cmd::BestKnown {
+            dirs,
+            seed,
+            debris,
+            out,
+        }) => best_known(&dirs, seed, debris, &out),
         Some(Cmd::Curves(c)) => curves(&c),
         None => run(cli.run),
     };

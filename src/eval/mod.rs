@@ -7,6 +7,7 @@
 //! thread count. This module runs anything that implements [`Planner`]; it does
 //! not name PPO or MCTS.
 
+pub mod best;
 pub mod plot;
 pub mod report;
 
@@ -17,49 +18,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::{AdrEnv, DebrisField, EnvConfig, Scenario, case_seed};
 use crate::error::{Error, Result};
-use crate::planner::{Planner, TraceStep, run_episode};
+pub use crate::planner::{FnFactory, PlannerFactory};
+use crate::planner::{TraceStep, run_episode};
 
 pub use report::{SummaryRow, format_table, summarize};
-
-/// Builds one planner per episode; shared across threads.
-pub trait PlannerFactory: Send + Sync {
-    /// Label in tables and files (planner name or checkpoint run name).
-    fn label(&self) -> String;
-    /// A fresh planner.
-    fn build(&self) -> Box<dyn Planner>;
-    /// Check that the planner can act in environments of `cfg` (e.g. observation size).
-    ///
-    /// # Errors
-    /// An error naming the mismatch.
-    fn check(&self, _cfg: &EnvConfig) -> Result<()> {
-        Ok(())
-    }
-}
-
-/// A factory from a closure.
-pub struct FnFactory<F: Fn() -> Box<dyn Planner> + Send + Sync> {
-    label: String,
-    make: F,
-}
-
-impl<F: Fn() -> Box<dyn Planner> + Send + Sync> FnFactory<F> {
-    /// Factory labelled `label` that calls `make`.
-    pub fn new(label: impl Into<String>, make: F) -> Self {
-        FnFactory {
-            label: label.into(),
-            make,
-        }
-    }
-}
-
-impl<F: Fn() -> Box<dyn Planner> + Send + Sync> PlannerFactory for FnFactory<F> {
-    fn label(&self) -> String {
-        self.label.clone()
-    }
-    fn build(&self) -> Box<dyn Planner> {
-        (self.make)()
-    }
-}
 
 /// One test case: a generated field (from its seed) or a given one.
 #[derive(Clone, Debug)]
@@ -161,6 +123,8 @@ pub struct CaseResult {
     pub invalid_action: bool,
     /// Wall-clock seconds for the episode (planning included).
     pub seconds: f64,
+    /// The actions played, space-separated (replayable: the environment is deterministic).
+    pub plan: String,
 }
 
 /// One trace row: a [`TraceStep`] with its job.
@@ -273,6 +237,7 @@ pub fn evaluate(
                 time_used_h: o.t_used_s / 3600.0,
                 invalid_action: o.invalid_action,
                 seconds,
+                plan: format_plan(&o.actions),
             };
             let rows = steps
                 .into_iter()
@@ -293,6 +258,25 @@ pub fn evaluate(
         ev.traces.extend(t);
     }
     Ok(ev)
+}
+
+/// A plan as `cases.csv` writes it: actions separated by spaces.
+pub fn format_plan(actions: &[usize]) -> String {
+    let v: Vec<String> = actions.iter().map(|a| a.to_string()).collect();
+    v.join(" ")
+}
+
+/// Parse a plan written by [`format_plan`].
+///
+/// # Errors
+/// [`Error::Other`] naming the token that is not an action index.
+pub fn parse_plan(s: &str) -> Result<Vec<usize>> {
+    s.split_whitespace()
+        .map(|t| {
+            t.parse()
+                .map_err(|_| Error::Other(format!("plan: `{t}` is not an action index")))
+        })
+        .collect()
 }
 
 /// Combine shard results into the order an unsharded run produces: scenarios and planners in

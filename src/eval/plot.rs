@@ -10,7 +10,7 @@ use plotters::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::eval::report::first_seen;
-use crate::eval::{CaseResult, TraceRow};
+use crate::eval::{CaseResult, SummaryRow, TraceRow};
 
 static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 
@@ -468,5 +468,116 @@ pub fn write_learning_curves(dir: &Path, stem: &str, curves: &[Curve]) -> Result
             Ok(())
         })()
     });
+    Ok(())
+}
+
+/// The configurations of `rows` that no other beats: none with at most the median seconds per
+/// case and at least the mean visits, one of them strictly. Sorted by seconds.
+pub fn pareto_front(rows: &[&SummaryRow]) -> Vec<usize> {
+    let mut front: Vec<usize> = (0..rows.len())
+        .filter(|&i| {
+            let a = rows[i];
+            !rows.iter().any(|b| {
+                b.seconds_median <= a.seconds_median
+                    && b.visits_mean >= a.visits_mean
+                    && (b.seconds_median < a.seconds_median || b.visits_mean > a.visits_mean)
+            })
+        })
+        .collect();
+    front.sort_by(|&i, &j| rows[i].seconds_median.total_cmp(&rows[j].seconds_median));
+    front
+}
+
+fn draw_quality<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    rows: &[&SummaryRow],
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(perr)?;
+    let secs = rows.iter().map(|r| r.seconds_median.max(1e-7));
+    let (lo, hi) = secs.fold((f64::INFINITY, 0.0f64), |(a, b), s| (a.min(s), b.max(s)));
+    let vis = rows.iter().map(|r| r.visits_mean);
+    let (vlo, vhi) = vis.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+        (a.min(v), b.max(v))
+    });
+    let mut c = ChartBuilder::on(root)
+        .caption(title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(45)
+        .y_label_area_size(60)
+        .right_y_label_area_size(10)
+        .build_cartesian_2d(
+            (lo / 3.0..hi * 3.0).log_scale(),
+            (vlo - 1.0).floor()..(vhi + 1.0).ceil(),
+        )
+        .map_err(perr)?;
+    c.configure_mesh()
+        .x_desc("median seconds per case (log, one thread)")
+        .y_desc("mean debris visited")
+        .draw()
+        .map_err(perr)?;
+    let front = pareto_front(rows);
+    let pts: Vec<(f64, f64)> = front
+        .iter()
+        .map(|&i| (rows[i].seconds_median.max(1e-7), rows[i].visits_mean))
+        .collect();
+    let mut steps = Vec::new();
+    for (k, p) in pts.iter().enumerate() {
+        if k > 0 {
+            steps.push((p.0, pts[k - 1].1));
+        }
+        steps.push(*p);
+    }
+    c.draw_series(LineSeries::new(steps, BLACK.mix(0.5).stroke_width(2)))
+        .map_err(perr)?
+        .label("Pareto front")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
+    // one colour per planner family (the name before ':')
+    let fams = first_seen(
+        rows.iter()
+            .map(|r| r.planner.split(':').next().unwrap_or("")),
+    );
+    for (i, r) in rows.iter().enumerate() {
+        let fam = r.planner.split(':').next().unwrap_or("");
+        let col = COLORS[fams.iter().position(|f| f == fam).unwrap_or(0) % COLORS.len()];
+        let p = (r.seconds_median.max(1e-7), r.visits_mean);
+        let size = if front.contains(&i) { 7 } else { 5 };
+        c.draw_series(std::iter::once(Circle::new(p, size, col.filled())))
+            .map_err(perr)?;
+        c.draw_series(std::iter::once(Text::new(
+            r.planner.clone(),
+            p,
+            ("sans-serif", 11).into_font().color(&col.mix(0.9)),
+        )))
+        .map_err(perr)?;
+    }
+    c.configure_series_labels()
+        .border_style(BLACK)
+        .background_style(WHITE.mix(0.8))
+        .position(SeriesLabelPosition::LowerRight)
+        .draw()
+        .map_err(perr)?;
+    root.present().map_err(perr)?;
+    Ok(())
+}
+
+/// Write `quality_<scenario>.{png,svg}` under `dir/plots`: mean visits against median seconds per
+/// case (log axis), one point per planner configuration, with the Pareto front drawn.
+///
+/// # Errors
+/// I/O or drawing errors.
+pub fn write_quality_vs_compute(dir: &Path, summary: &[SummaryRow]) -> Result<()> {
+    let pdir = dir.join("plots");
+    let scen = first_seen(summary.iter().map(|r| r.scenario.as_str()));
+    for s in &scen {
+        let rows: Vec<&SummaryRow> = summary.iter().filter(|r| &r.scenario == s).collect();
+        let title = format!("Quality against compute, {s} scenario");
+        draw_both!(&pdir, format!("quality_{s}"), (1280, 720), |root| {
+            draw_quality(&root, &title, &rows)
+        });
+    }
     Ok(())
 }

@@ -36,6 +36,12 @@ pub struct SummaryRow {
     pub seconds_median: f64,
     /// Cases where the planner played a masked action (must be 0).
     pub invalid_actions: usize,
+    /// Mean per-case shortfall in visits against the best-known plans (when given).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gap_visits: Option<f64>,
+    /// The same shortfall as a mean percentage of the best-known visits.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gap_pct: Option<f64>,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -94,6 +100,8 @@ pub fn summarize(results: &[CaseResult]) -> Vec<SummaryRow> {
                 seconds_mean: mean(&|r| r.seconds),
                 seconds_median: median(cell.iter().map(|r| r.seconds).collect()),
                 invalid_actions: cell.iter().filter(|r| r.invalid_action).count(),
+                gap_visits: None,
+                gap_pct: None,
             });
         }
     }
@@ -113,13 +121,18 @@ fn fmt_secs(s: f64) -> String {
 /// The study's table as Markdown: per scenario and planner, debris visited (min, max, mean ± std),
 /// refuels, Δv and time used, and wall seconds per case.
 pub fn format_table(rows: &[SummaryRow]) -> String {
+    let gaps = rows.iter().any(|r| r.gap_visits.is_some());
     let mut s = String::from(
-        "| scenario | planner | cases | min | max | mean ± std | refuels | Δv used (m/s) | time used (h) | s/case mean | s/case median |\n\
-         |---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+        "| scenario | planner | cases | min | max | mean ± std | refuels | Δv used (m/s) | time used (h) | s/case mean | s/case median |",
     );
+    s.push_str(if gaps {
+        " gap to best known |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n"
+    } else {
+        "\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n"
+    });
     for r in rows {
         s.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {:.2} ± {:.2} | {:.2} | {:.0} | {:.1} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {:.2} ± {:.2} | {:.2} | {:.0} | {:.1} | {} | {} |",
             r.scenario,
             r.planner,
             r.cases,
@@ -133,6 +146,13 @@ pub fn format_table(rows: &[SummaryRow]) -> String {
             fmt_secs(r.seconds_mean),
             fmt_secs(r.seconds_median),
         ));
+        if gaps {
+            match (r.gap_visits, r.gap_pct) {
+                (Some(v), Some(p)) => s.push_str(&format!(" {v:.2} ({p:.1} %) |")),
+                _ => s.push_str(" — |"),
+            }
+        }
+        s.push('\n');
     }
     if rows.iter().any(|r| r.invalid_actions > 0) {
         s.push_str("\nWARNING: some planners played masked actions (column `invalid_action` in cases.csv).\n");
@@ -141,7 +161,7 @@ pub fn format_table(rows: &[SummaryRow]) -> String {
 }
 
 /// Columns of `cases.csv`, in order.
-pub const CASE_COLUMNS: [&str; 12] = [
+pub const CASE_COLUMNS: [&str; 13] = [
     "scenario",
     "planner",
     "case_index",
@@ -154,6 +174,7 @@ pub const CASE_COLUMNS: [&str; 12] = [
     "time_used_h",
     "invalid_action",
     "seconds",
+    "plan",
 ];
 
 /// Columns of the trace CSV, in order.
@@ -294,6 +315,7 @@ mod tests {
             time_used_h: 10.0,
             invalid_action: false,
             seconds: sec,
+            plan: "3 1 50".into(),
         }
     }
 

@@ -6,8 +6,7 @@ use burn::tensor::{Device, Tensor, TensorData};
 
 use crate::env::{AdrEnv, EnvConfig};
 use crate::error::Result;
-use crate::eval::PlannerFactory;
-use crate::planner::Planner;
+use crate::planner::{Planner, PlannerFactory};
 use crate::ppo::checkpoint;
 use crate::ppo::dist::argmax_row;
 use crate::ppo::model::ActorCritic;
@@ -91,21 +90,90 @@ pub fn checkpoint_planner(path: &Path, label: Option<String>) -> Result<Box<dyn 
     let dir = checkpoint::resolve(path)?;
     let device = crate::ppo::default_device();
     let (model, _meta) = checkpoint::load_model(&dir, &device)?;
-    let label = label.unwrap_or_else(|| {
-        let p = if matches!(
-            dir.file_name().and_then(|s| s.to_str()),
-            Some("best" | "latest")
-        ) {
-            dir.parent().unwrap_or(&dir)
-        } else {
-            &dir
-        };
+    let label = label.unwrap_or_else(|| checkpoint_name(&dir));
+    Ok(Box::new(CheckpointFactory {
+        label,
+        model,
+        device,
+    }))
+}
+
+/// A network as search uses it: batched forward passes on the host.
+#[derive(Debug)]
+pub struct NetEval {
+    model: ActorCritic,
+    device: Device,
+}
+
+impl crate::planner::PolicyNet for NetEval {
+    fn evaluate(
+        &mut self,
+        obs: &[f32],
+        batch: usize,
+        logits: &mut Vec<f32>,
+        values: &mut Vec<f32>,
+    ) {
+        let os = obs.len() / batch.max(1);
+        let x = Tensor::<2>::from_data(TensorData::new(obs.to_vec(), [batch, os]), &self.device);
+        let (l, v) = self.model.forward(x);
+        *logits = l.into_data().try_to_vec::<f32>().expect("f32 logits");
+        *values = v.into_data().try_to_vec::<f32>().expect("f32 values");
+    }
+}
+
+/// A loaded checkpoint as a [`crate::planner::NetSource`] for search planners.
+pub struct CheckpointNet {
+    name: String,
+    model: ActorCritic,
+    device: Device,
+}
+
+impl crate::planner::NetSource for CheckpointNet {
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+    fn instance(&self) -> Box<dyn crate::planner::PolicyNet> {
+        Box::new(NetEval {
+            model: self.model.clone(),
+            device: self.device.clone(),
+        })
+    }
+    fn check(&self, cfg: &EnvConfig) -> Result<()> {
+        self.model
+            .check_debris(cfg.n_debris)
+            .map_err(|e| crate::Error::Checkpoint {
+                path: self.name.clone().into(),
+                message: e.to_string(),
+            })
+    }
+}
+
+/// The name a checkpoint directory goes by in tables: the run directory's name (`best/` and
+/// `latest/` are named by their run, with the suffix `/latest` for `latest`).
+fn checkpoint_name(dir: &Path) -> String {
+    let leaf = dir.file_name().and_then(|s| s.to_str());
+    let named = |p: &Path| {
         p.file_name()
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_else(|| "ppo".into())
-    });
-    Ok(Box::new(CheckpointFactory {
-        label,
+    };
+    match leaf {
+        Some("best") => named(dir.parent().unwrap_or(dir)),
+        Some("latest") => format!("{}/latest", named(dir.parent().unwrap_or(dir))),
+        _ => named(dir),
+    }
+}
+
+/// Load the checkpoint at `path` (a checkpoint or run directory) as a network source for search.
+///
+/// # Errors
+/// [`crate::Error::Checkpoint`] for a missing, corrupt or mismatched checkpoint.
+pub fn checkpoint_net(path: &Path) -> Result<std::sync::Arc<dyn crate::planner::NetSource>> {
+    let dir = checkpoint::resolve(path)?;
+    let device = crate::ppo::default_device();
+    let (model, _meta) = checkpoint::load_model(&dir, &device)?;
+    Ok(std::sync::Arc::new(CheckpointNet {
+        name: checkpoint_name(&dir),
         model,
         device,
     }))

@@ -1,0 +1,241 @@
+//! Beam search over partial plans.
+//!
+//! From the episode's first state, level by level: every partial plan of the
+//! beam is extended by each of its candidate actions; each child is scored by
+//! its reward so far plus the return of completing the mission with the base
+//! policy (greedy-ratio by default, or a network, whose completions of all
+//! children of a level are batched); the `width` best children (ties: more
+//! resource slack, then the earlier child) form the next beam. Children that
+//! reach the same object with the same visited set and refuel count are
+//! duplicates of one another in all but their resources; with `dedup`, a child
+//! that another such child dominates (no later, no less Δv) is dropped before it
+//! is completed.
+//!
+//! Every completion is a complete plan: the best one seen anywhere in the
+//! search (the base policy's completion of the root included) is the result, so
+//! the beam never ends below its base policy. The environment is deterministic,
+//! so the planner searches once, at the episode's first decision, and then
+//! replays that plan; it searches again only if the episode leaves the plan
+//! (which a deterministic environment never does).
+
+use std::collections::HashMap;
+
+use crate::env::AdrEnv;
+use crate::planner::Planner;
+use crate::search::{Base, BaseSpec, Plan, PlanCursor, candidates, slack};
+
+/// Beam search settings.
+#[derive(Clone, Debug)]
+pub struct BeamConfig {
+    /// Partial plans kept per level.
+    pub width: usize,
+    /// Candidate debris expanded per partial plan, by greedy-ratio score (0 = every valid action).
+    pub top_k: usize,
+    /// Drop a child dominated by another with the same object, visited set and refuels.
+    pub dedup: bool,
+    /// The policy that completes partial plans.
+    pub base: BaseSpec,
+}
+
+impl Default for BeamConfig {
+    fn default() -> Self {
+        BeamConfig {
+            width: 16,
+            top_k: 0,
+            dedup: true,
+            base: BaseSpec::Greedy(crate::baselines::Score::Ratio),
+        }
+    }
+}
+
+pub(super) struct Node {
+    env: AdrEnv,
+    actions: Vec<usize>,
+    reward: f64,
+}
+
+/// Statistics of the last search.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct BeamStats {
+    /// Levels expanded.
+    pub levels: usize,
+    /// Children completed by the base policy.
+    pub completions: usize,
+    /// Children dropped as dominated duplicates.
+    pub dropped: usize,
+}
+
+/// The beam search planner.
+pub struct Beam {
+    cfg: BeamConfig,
+    base: Base,
+    cursor: Option<PlanCursor>,
+    /// Statistics of the last search.
+    pub last: BeamStats,
+}
+
+impl Beam {
+    /// A beam planner.
+    pub fn new(cfg: BeamConfig) -> Self {
+        let base = cfg.base.build();
+        Beam {
+            cfg,
+            base,
+            cursor: None,
+            last: BeamStats::default(),
+        }
+    }
+
+    /// Search from `root` and return the best complete plan found.
+    pub fn search(&mut self, root: &AdrEnv) -> Plan {
+        self.last = BeamStats::default();
+        let mut first = [root.clone()];
+        let mut tail = [Vec::new()];
+        let r = self.base.complete(&mut first, Some(&mut tail));
+        let mut best = Plan {
+            actions: std::mem::take(&mut tail[0]),
+            reward: r[0],
+        };
+        let mut beam = vec![Node {
+            env: root.clone(),
+            actions: Vec::new(),
+            reward: 0.0,
+        }];
+        while !beam.is_empty() {
+            self.last.levels += 1;
+            let mut children: Vec<Node> = Vec::new();
+            for node in &beam {
+                for a in candidates(&node.env, self.cfg.top_k) {
+                    let mut env = node.env.clone();
+                    let s = env.step(a);
+                    let mut actions = Vec::with_capacity(node.actions.len() + 1);
+                    actions.extend_from_slice(&node.actions);
+                    actions.push(a);
+                    children.push(Node {
+                        env,
+                        actions,
+                        reward: node.reward + s.reward,
+                    });
+                }
+            }
+            if self.cfg.dedup {
+                let before = children.len();
+                children = drop_dominated(children);
+                self.last.dropped += before - children.len();
+            }
+            let mut envs: Vec<AdrEnv> = children.iter().map(|c| c.env.clone()).collect();
+            let mut tails = vec![Vec::new(); children.len()];
+            let rets = self.base.complete(&mut envs, Some(&mut tails));
+            self.last.completions += children.len();
+            let mut scored: Vec<(f64, f64, usize)> = Vec::with_capacity(children.len());
+            for (i, c) in children.iter().enumerate() {
+                let total = c.reward + rets[i];
+                if total > best.reward + 1e-9 {
+                    let mut actions = c.actions.clone();
+                    actions.extend_from_slice(&tails[i]);
+                    best = Plan {
+                        actions,
+                        reward: total,
+                    };
+                }
+                if !c.env.is_done() {
+                    scored.push((total, slack(&c.env), i));
+                }
+            }
+            scored.sort_by(|a, b| {
+                b.0.total_cmp(&a.0)
+                    .then(b.1.total_cmp(&a.1))
+                    .then(a.2.cmp(&b.2))
+            });
+            scored.truncate(self.cfg.width);
+            let mut keep: Vec<Option<Node>> = children.into_iter().map(Some).collect();
+            beam = scored
+                .iter()
+                .map(|&(_, _, i)| keep[i].take().expect("each child kept once"))
+                .collect();
+        }
+        best
+    }
+}
+
+/// Keep, among children with the same object, visited set, refuel count and refuel permission,
+/// only those no other dominates (earlier or equal time and more or equal Δv left; of exact
+/// equals, the first). Order is preserved.
+fn drop_dominated(children: Vec<Node>) -> Vec<Node> {
+    let mut groups: HashMap<(usize, usize, bool, Vec<bool>), Vec<usize>> = HashMap::new();
+    let mut alive = vec![true; children.len()];
+    for (i, c) in children.iter().enumerate() {
+        let e = &c.env;
+        let key = (
+            e.current_object(),
+            e.n_refuel(),
+            e.since_refuel() > 0,
+            e.visited().to_vec(),
+        );
+        let g = groups.entry(key).or_default();
+        let (t, dv) = (e.t_s(), e.dv_rem_km_s());
+        let dominated = g.iter().any(|&j| {
+            let o = &children[j].env;
+            o.t_s() <= t && o.dv_rem_km_s() >= dv
+        });
+        if dominated {
+            alive[i] = false;
+            continue;
+        }
+        g.retain(|&j| {
+            let o = &children[j].env;
+            let worse = t <= o.t_s() && dv >= o.dv_rem_km_s();
+            if worse {
+                alive[j] = false;
+            }
+            !worse
+        });
+        g.push(i);
+    }
+    children
+        .into_iter()
+        .zip(alive)
+        .filter_map(|(c, a)| a.then_some(c))
+        .collect()
+}
+
+impl Planner for Beam {
+    fn begin_episode(&mut self, _seed: u64) {
+        self.cursor = None;
+    }
+
+    fn act(&mut self, env: &AdrEnv) -> Option<usize> {
+        if let Some(a) = self.cursor.as_ref().and_then(|c| c.next(env)) {
+            return Some(a);
+        }
+        if !env.action_masks().iter().any(|&m| m) {
+            return None;
+        }
+        let plan = self.search(env);
+        let cursor = PlanCursor::new(plan, env);
+        let a = cursor.next(env);
+        self.cursor = Some(cursor);
+        a
+    }
+}
+
+#[cfg(test)]
+pub(super) mod tests_support {
+    use super::*;
+
+    pub fn node(env: AdrEnv, actions: Vec<usize>, reward: f64) -> Node {
+        Node {
+            env,
+            actions,
+            reward,
+        }
+    }
+
+    /// The action lists of the children [`drop_dominated`] keeps.
+    pub fn dedup(children: Vec<Node>) -> Vec<Vec<usize>> {
+        drop_dominated(children)
+            .into_iter()
+            .map(|n| n.actions)
+            .collect()
+    }
+}

@@ -1,0 +1,238 @@
+//! Search planners over whole missions: [`beam`] search over partial plans,
+//! [`rollout`] (Bertsekas' one-step lookahead with any base policy), and
+//! [`puct`] (AlphaZero-style tree search with a network prior, optionally a
+//! Gumbel root with Sequential Halving).
+//!
+//! The environment is deterministic: the same actions from the same state give
+//! the same mission, bit for bit. A plan found once by search can therefore be
+//! replayed; [`beam`] searches once at the start of an episode and then plays
+//! its best plan step by step ([`PlanCursor`]), and [`rollout`] keeps the best
+//! complete plan it has seen (the "fortified" rollout), so neither can end below
+//! a plan it found.
+//!
+//! Completions of partial plans go through a [`Base`] policy: a greedy
+//! heuristic, or a trained network through [`PolicyNet`], whose completions of
+//! many states are stepped together and evaluated in one batched forward pass
+//! per step. This module needs only `env`, `planner` and `baselines`; never burn.
+
+pub mod beam;
+pub mod puct;
+pub mod rollout;
+
+use std::sync::Arc;
+
+use crate::baselines::{Score, greedy_action};
+use crate::env::AdrEnv;
+use crate::planner::{NetSource, PolicyNet, masked_argmax, valid_actions};
+
+pub use beam::{Beam, BeamConfig};
+pub use puct::{Backup, Puct, PuctConfig, RootRule};
+pub use rollout::{PolicyRollout, RolloutConfig};
+
+/// The policy that completes a partial plan to the end of the mission.
+#[derive(Clone)]
+pub enum BaseSpec {
+    /// The reserve-aware greedy rule over a score.
+    Greedy(Score),
+    /// The argmax of a trained network.
+    Net(Arc<dyn NetSource>),
+}
+
+impl std::fmt::Debug for BaseSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            BaseSpec::Greedy(s) => write!(f, "Greedy({s:?})"),
+            BaseSpec::Net(n) => write!(f, "Net({})", n.name()),
+        }
+    }
+}
+
+impl BaseSpec {
+    /// A base policy ready to run (a network instance of its own).
+    pub fn build(&self) -> Base {
+        match self {
+            BaseSpec::Greedy(s) => Base::Greedy(*s),
+            BaseSpec::Net(n) => Base::Net(NetBatch::new(n.instance())),
+        }
+    }
+}
+
+/// A network with its host buffers, evaluating batches of environments.
+pub struct NetBatch {
+    net: Box<dyn PolicyNet>,
+    obs: Vec<f32>,
+    /// Logits of the last batch, row-major.
+    pub logits: Vec<f32>,
+    /// Values of the last batch.
+    pub values: Vec<f32>,
+    /// Forward passes made.
+    pub passes: usize,
+}
+
+impl NetBatch {
+    /// Wrap a network.
+    pub fn new(net: Box<dyn PolicyNet>) -> Self {
+        NetBatch {
+            net,
+            obs: Vec::new(),
+            logits: Vec::new(),
+            values: Vec::new(),
+            passes: 0,
+        }
+    }
+
+    /// Evaluate the observations of `envs` in one forward pass; results in `logits` / `values`.
+    pub fn evaluate<'a>(&mut self, envs: impl ExactSizeIterator<Item = &'a AdrEnv>) {
+        let b = envs.len();
+        if b == 0 {
+            self.logits.clear();
+            self.values.clear();
+            return;
+        }
+        let mut os = 0;
+        for (r, e) in envs.enumerate() {
+            if r == 0 {
+                os = e.obs_size();
+                self.obs.resize(b * os, 0.0);
+            }
+            e.write_observation(&mut self.obs[r * os..(r + 1) * os]);
+        }
+        self.net
+            .evaluate(&self.obs[..b * os], b, &mut self.logits, &mut self.values);
+        self.passes += 1;
+    }
+}
+
+/// A base policy, ready to complete states.
+pub enum Base {
+    /// Greedy over a score.
+    Greedy(Score),
+    /// A network's argmax.
+    Net(NetBatch),
+}
+
+impl Base {
+    /// Run the base policy from each of `envs` to the end of its mission. Returns each env's sum
+    /// of rewards from its state on; with `plans`, appends the actions taken to `plans[i]`.
+    /// Network completions are stepped together: one batched forward pass per step.
+    pub fn complete(
+        &mut self,
+        envs: &mut [AdrEnv],
+        mut plans: Option<&mut [Vec<usize>]>,
+    ) -> Vec<f64> {
+        let mut ret = vec![0.0; envs.len()];
+        let alive = |e: &AdrEnv| !e.is_done() && e.action_masks().iter().any(|&m| m);
+        match self {
+            Base::Greedy(score) => {
+                for (i, e) in envs.iter_mut().enumerate() {
+                    while alive(e) {
+                        let Some(a) = greedy_action(e, *score) else {
+                            break;
+                        };
+                        ret[i] += e.step(a).reward;
+                        if let Some(p) = plans.as_deref_mut() {
+                            p[i].push(a);
+                        }
+                    }
+                }
+            }
+            Base::Net(nb) => {
+                let mut active: Vec<usize> = (0..envs.len()).filter(|&i| alive(&envs[i])).collect();
+                while !active.is_empty() {
+                    nb.evaluate(active.iter().map(|&i| &envs[i]));
+                    let na = nb.logits.len() / active.len();
+                    for (r, &i) in active.iter().enumerate() {
+                        let e = &mut envs[i];
+                        let a = masked_argmax(&nb.logits[r * na..(r + 1) * na], e.action_masks())
+                            .expect("alive env has a valid action");
+                        ret[i] += e.step(a).reward;
+                        if let Some(p) = plans.as_deref_mut() {
+                            p[i].push(a);
+                        }
+                    }
+                    active.retain(|&i| alive(&envs[i]));
+                }
+            }
+        }
+        ret
+    }
+
+    /// The base policy's own action in `env`'s state.
+    pub fn action(&mut self, env: &AdrEnv) -> Option<usize> {
+        match self {
+            Base::Greedy(score) => greedy_action(env, *score),
+            Base::Net(nb) => {
+                nb.evaluate(std::iter::once(env));
+                masked_argmax(&nb.logits, env.action_masks())
+            }
+        }
+    }
+}
+
+/// A complete plan from some state: its actions and the sum of their rewards.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Plan {
+    /// Actions from the state the plan starts in.
+    pub actions: Vec<usize>,
+    /// Sum of rewards of the plan.
+    pub reward: f64,
+}
+
+/// Replays a plan found from a state of an episode, checking that the episode is still on it.
+#[derive(Clone, Debug, Default)]
+pub struct PlanCursor {
+    plan: Plan,
+    /// The environment step count at which the plan starts.
+    start_step: usize,
+}
+
+impl PlanCursor {
+    /// Follow `plan`, which starts at `env`'s current step.
+    pub fn new(plan: Plan, env: &AdrEnv) -> Self {
+        PlanCursor {
+            plan,
+            start_step: env.steps(),
+        }
+    }
+
+    /// The plan's action for `env`'s state, if `env` is on the plan and the action is valid.
+    pub fn next(&self, env: &AdrEnv) -> Option<usize> {
+        let k = env.steps().checked_sub(self.start_step)?;
+        let a = *self.plan.actions.get(k)?;
+        env.action_masks()[a].then_some(a)
+    }
+
+    /// The plan being followed.
+    pub fn plan(&self) -> &Plan {
+        &self.plan
+    }
+}
+
+/// Resource slack of a state: the fractions of Δv and time left, summed (ties in search go to
+/// the larger).
+pub fn slack(env: &AdrEnv) -> f64 {
+    let m = env.mission();
+    env.dv_rem_km_s() / m.dv_max_km_s + env.t_rem_s() / m.duration_s
+}
+
+/// The actions search expands from `env`: every valid action, or with `top_k > 0` the `top_k`
+/// valid debris of lowest greedy-ratio score (ties to the lower index) plus refuel when valid.
+pub fn candidates(env: &AdrEnv, top_k: usize) -> Vec<usize> {
+    let mask = env.action_masks();
+    if top_k == 0 {
+        return valid_actions(mask).collect();
+    }
+    let n = env.n_debris();
+    let mut idx: Vec<(f64, usize)> = valid_actions(&mask[..n])
+        .map(|k| (Score::Ratio.of(env, k), k))
+        .collect();
+    idx.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let mut out: Vec<usize> = idx.iter().take(top_k).map(|&(_, k)| k).collect();
+    if mask[n] {
+        out.push(n);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,423 @@
+use super::*;
+use crate::baselines::{Greedy, greedy_return};
+use crate::env::{EnvConfig, Scenario};
+use crate::error::Result;
+use crate::planner::{Planner, run_episode};
+use proptest::prelude::*;
+
+/// A stand-in network without burn: logits from the observation's per-object resource ratios
+/// (so its argmax resembles greedy-ratio without the reserve test), and a pessimistic value:
+/// a quarter of the Δv fraction left, far below what the rest of a mission earns.
+struct RatioNet;
+
+impl PolicyNet for RatioNet {
+    fn evaluate(
+        &mut self,
+        obs: &[f32],
+        batch: usize,
+        logits: &mut Vec<f32>,
+        values: &mut Vec<f32>,
+    ) {
+        let os = obs.len() / batch;
+        let na = (os - 14) / 12;
+        logits.clear();
+        values.clear();
+        for o in obs.chunks(os) {
+            for k in 0..na {
+                let row = &o[14 + 12 * k..][..12];
+                logits.push(-5.0 * (row[4] + row[5]));
+            }
+            values.push(0.25 * o[1]);
+        }
+    }
+}
+
+struct RatioSource;
+
+impl NetSource for RatioSource {
+    fn name(&self) -> String {
+        "ratio-net".into()
+    }
+    fn instance(&self) -> Box<dyn PolicyNet> {
+        Box::new(RatioNet)
+    }
+    fn check(&self, _cfg: &EnvConfig) -> Result<()> {
+        Ok(())
+    }
+}
+
+fn net() -> Arc<dyn NetSource> {
+    Arc::new(RatioSource)
+}
+
+fn env_of(scenario: Scenario, n_debris: usize, seed: u64) -> AdrEnv {
+    let cfg = EnvConfig {
+        n_debris,
+        ..EnvConfig::for_scenario(scenario)
+    };
+    AdrEnv::new(cfg, seed).unwrap()
+}
+
+const SCENARIOS: [Scenario; 3] = [
+    Scenario::Nominal,
+    Scenario::ReducedTime,
+    Scenario::ReducedFuel,
+];
+
+fn planners() -> Vec<(&'static str, Box<dyn Planner>)> {
+    vec![
+        (
+            "beam",
+            Box::new(Beam::new(BeamConfig {
+                width: 2,
+                ..Default::default()
+            })),
+        ),
+        (
+            "beam-net-topk",
+            Box::new(Beam::new(BeamConfig {
+                width: 2,
+                top_k: 3,
+                dedup: false,
+                base: BaseSpec::Net(net()),
+            })),
+        ),
+        (
+            "policy-rollout",
+            Box::new(PolicyRollout::new(RolloutConfig {
+                top_k: 0,
+                base: BaseSpec::Greedy(Score::Ratio),
+            })),
+        ),
+        (
+            "policy-rollout-net",
+            Box::new(PolicyRollout::new(RolloutConfig {
+                top_k: 4,
+                base: BaseSpec::Net(net()),
+            })),
+        ),
+        (
+            "puct-net",
+            Box::new(Puct::new(PuctConfig {
+                simulations: 12,
+                lambda: 0.5,
+                net: Some(net()),
+                ..Default::default()
+            })),
+        ),
+        (
+            "gumbel-net-mean",
+            Box::new(Puct::new(PuctConfig {
+                simulations: 12,
+                root: RootRule::Gumbel,
+                backup: Backup::Mean,
+                considered: 4,
+                net: Some(net()),
+                ..Default::default()
+            })),
+        ),
+        (
+            "puct-greedy-noreuse",
+            Box::new(Puct::new(PuctConfig {
+                simulations: 6,
+                reuse: false,
+                ..Default::default()
+            })),
+        ),
+    ]
+}
+
+fn play(p: &mut dyn Planner, env: &AdrEnv, seed: u64) -> crate::planner::EpisodeOutcome {
+    let mut e = env.clone();
+    p.begin_episode(seed);
+    let out = run_episode(&mut e, p, None);
+    assert!(e.is_done() || out.invalid_action);
+    out
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 10, ..ProptestConfig::default() })]
+
+    /// Every new planner plays only valid actions, on random fields of every scenario and on
+    /// missions drawn by the domain-randomisation sampler.
+    #[test]
+    fn new_planners_never_play_masked_actions(sc in 0usize..4, n in 6usize..14, seed in any::<u64>()) {
+        let env = if sc < 3 {
+            env_of(SCENARIOS[sc], n, seed)
+        } else {
+            let cfg = EnvConfig { n_debris: n, randomize: true, ..Default::default() };
+            AdrEnv::new(cfg, seed).unwrap()
+        };
+        for (name, mut p) in planners() {
+            let out = play(p.as_mut(), &env, seed);
+            prop_assert!(!out.invalid_action, "{name} played a masked action");
+        }
+    }
+}
+
+#[test]
+fn planners_are_deterministic_for_a_seed() {
+    let env = env_of(Scenario::ReducedFuel, 12, 4);
+    for ((name, mut a), (_, mut b)) in planners().into_iter().zip(planners()) {
+        let (x, y) = (play(a.as_mut(), &env, 9), play(b.as_mut(), &env, 9));
+        assert_eq!(x.actions, y.actions, "{name}");
+        assert!(!x.actions.is_empty(), "{name}");
+    }
+}
+
+/// The chain beam search describes for width 1: from the root, complete every valid action's
+/// child greedily, remember the best complete plan, and move to the non-terminal child of best
+/// completion (ties: more slack, then the lower action).
+fn greedy_completion_chain(root: &AdrEnv) -> Plan {
+    let complete = |e: &AdrEnv| {
+        let mut e = e.clone();
+        let mut acts = Vec::new();
+        let mut r = 0.0;
+        while let Some(a) = (!e.is_done())
+            .then(|| greedy_action(&e, Score::Ratio))
+            .flatten()
+        {
+            r += e.step(a).reward;
+            acts.push(a);
+        }
+        (r, acts)
+    };
+    let (r0, a0) = complete(root);
+    let mut best = Plan {
+        actions: a0,
+        reward: r0,
+    };
+    let (mut node, mut prefix, mut got) = (root.clone(), Vec::new(), 0.0);
+    loop {
+        let mut pick: Option<(f64, f64, AdrEnv, usize, f64)> = None;
+        for a in valid_actions(node.action_masks()) {
+            let mut c = node.clone();
+            let r = c.step(a).reward;
+            let (rest, tail) = complete(&c);
+            let total = got + r + rest;
+            if total > best.reward + 1e-9 {
+                let mut actions = prefix.clone();
+                actions.push(a);
+                actions.extend(tail);
+                best = Plan {
+                    actions,
+                    reward: total,
+                };
+            }
+            if !c.is_done() {
+                let s = slack(&c);
+                if pick
+                    .as_ref()
+                    .is_none_or(|p| total > p.0 || (total == p.0 && s > p.1))
+                {
+                    pick = Some((total, s, c, a, r));
+                }
+            }
+        }
+        let Some((_, _, c, a, r)) = pick else { break };
+        node = c;
+        prefix.push(a);
+        got += r;
+    }
+    best
+}
+
+#[test]
+fn beam_of_width_one_is_the_greedy_completion_chain() {
+    for (i, sc) in SCENARIOS.into_iter().enumerate() {
+        for seed in 0..2 {
+            let env = env_of(sc, 20, seed + 10 * i as u64);
+            let mut beam = Beam::new(BeamConfig {
+                width: 1,
+                dedup: false,
+                ..Default::default()
+            });
+            assert_eq!(
+                beam.search(&env),
+                greedy_completion_chain(&env),
+                "{sc:?} {seed}"
+            );
+        }
+    }
+}
+
+#[test]
+fn beam_and_rollout_never_end_below_their_base_policy() {
+    for sc in SCENARIOS {
+        for seed in 0..4 {
+            let env = env_of(sc, 30, seed);
+            let greedy = play(&mut Greedy(Score::Ratio), &env, seed).reward;
+            let net_return =
+                Base::Net(NetBatch::new(Box::new(RatioNet))).complete(&mut [env.clone()], None)[0];
+            let cases: [(&str, Box<dyn Planner>, f64); 4] = [
+                (
+                    "beam",
+                    Box::new(Beam::new(BeamConfig {
+                        width: 2,
+                        ..Default::default()
+                    })),
+                    greedy,
+                ),
+                (
+                    "policy-rollout greedy",
+                    Box::new(PolicyRollout::new(RolloutConfig {
+                        top_k: 0,
+                        base: BaseSpec::Greedy(Score::Ratio),
+                    })),
+                    greedy,
+                ),
+                (
+                    "policy-rollout net",
+                    Box::new(PolicyRollout::new(RolloutConfig {
+                        top_k: 0,
+                        base: BaseSpec::Net(net()),
+                    })),
+                    net_return,
+                ),
+                (
+                    "policy-rollout net top_k=2",
+                    Box::new(PolicyRollout::new(RolloutConfig {
+                        top_k: 2,
+                        base: BaseSpec::Net(net()),
+                    })),
+                    net_return,
+                ),
+            ];
+            for (name, mut p, base) in cases {
+                let got = play(p.as_mut(), &env, seed).reward;
+                assert!(
+                    got >= base - 1e-9,
+                    "{sc:?} {seed} {name}: {got} < base {base}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn batched_network_completions_equal_one_by_one() {
+    let envs: Vec<AdrEnv> = (0..5).map(|s| env_of(Scenario::Nominal, 15, s)).collect();
+    let mut base = Base::Net(NetBatch::new(Box::new(RatioNet)));
+    let mut batch = envs.clone();
+    let mut plans = vec![Vec::new(); 5];
+    let rets = base.complete(&mut batch, Some(&mut plans));
+    for (i, e) in envs.iter().enumerate() {
+        let mut one = [e.clone()];
+        let mut p = [Vec::new()];
+        let r = base.complete(&mut one, Some(&mut p));
+        assert_eq!((r[0], &p[0]), (rets[i], &plans[i]));
+        assert!(one[0].is_done());
+    }
+    // the greedy base's completion return is greedy_return
+    let mut g = Base::Greedy(Score::Ratio);
+    let r = g.complete(&mut envs.clone(), None);
+    for (i, e) in envs.iter().enumerate() {
+        assert_eq!(r[i], greedy_return(&mut e.clone(), Score::Ratio));
+    }
+}
+
+/// Best return by exhaustive search over all valid action sequences.
+fn exhaustive(env: &AdrEnv) -> f64 {
+    let mut best = 0.0f64;
+    for a in valid_actions(env.action_masks()) {
+        let mut e = env.clone();
+        let s = e.step(a);
+        best = best.max(s.reward + if e.is_done() { 0.0 } else { exhaustive(&e) });
+    }
+    best
+}
+
+#[test]
+fn puct_finds_the_exhaustive_optimum_on_small_fields() {
+    let mut misses = Vec::new();
+    for n in [5, 6] {
+        for seed in 0..3 {
+            let env = env_of(Scenario::Nominal, n, seed);
+            let opt = exhaustive(&env);
+            let configs = [
+                (
+                    "puct net λ=0.5",
+                    PuctConfig {
+                        simulations: 300,
+                        lambda: 0.5,
+                        net: Some(net()),
+                        ..Default::default()
+                    },
+                ),
+                (
+                    "puct net λ=0",
+                    PuctConfig {
+                        simulations: 300,
+                        net: Some(net()),
+                        ..Default::default()
+                    },
+                ),
+                (
+                    "gumbel net λ=0.5",
+                    PuctConfig {
+                        simulations: 300,
+                        lambda: 0.5,
+                        root: RootRule::Gumbel,
+                        net: Some(net()),
+                        ..Default::default()
+                    },
+                ),
+                (
+                    "puct greedy values",
+                    PuctConfig {
+                        simulations: 300,
+                        ..Default::default()
+                    },
+                ),
+                (
+                    "puct greedy values, mean",
+                    PuctConfig {
+                        simulations: 300,
+                        backup: Backup::Mean,
+                        ..Default::default()
+                    },
+                ),
+            ];
+            for (name, cfg) in configs {
+                let out = play(&mut Puct::new(cfg), &env, seed);
+                assert!(!out.invalid_action);
+                if (out.reward - opt).abs() > 1e-9 {
+                    misses.push(format!(
+                        "{name}, {n} debris, seed {seed}: {} vs optimum {opt}",
+                        out.reward
+                    ));
+                }
+            }
+        }
+    }
+    assert!(misses.is_empty(), "{misses:#?}");
+}
+
+#[test]
+fn sequential_halving_schedule_by_hand() {
+    // 4 actions, 8 simulations: ⌈log2 4⌉ = 2 phases; phase 1 gives each of 4 one visit
+    // (8 / (2·4) = 1), phase 2 gives each of the best 2 two visits (8 / (2·2) = 2)
+    assert_eq!(puct::considered_visits(4, 8), [0, 0, 0, 0, 1, 1, 2, 2]);
+    // one action: every simulation goes to it
+    assert_eq!(puct::considered_visits(1, 3), [0, 1, 2]);
+    // 3 actions, 4 simulations: phase 1 (⌈log2 3⌉ = 2, 4 / 6 → 1) then 2 actions
+    assert_eq!(puct::considered_visits(3, 4), [0, 0, 0, 1]);
+}
+
+#[test]
+fn dominated_duplicates_are_dropped_and_the_rest_kept() {
+    // two orders of the same two debris end on different objects: no duplicates
+    let env = env_of(Scenario::Nominal, 10, 3);
+    let valid: Vec<usize> = valid_actions(env.action_masks()).take(2).collect();
+    let (a, b) = (valid[0], valid[1]);
+    let node = |acts: &[usize]| {
+        let mut e = env.clone();
+        let mut r = 0.0;
+        for &x in acts {
+            r += e.step(x).reward;
+        }
+        beam::tests_support::node(e, acts.to_vec(), r)
+    };
+    let kept = beam::tests_support::dedup(vec![node(&[a, b]), node(&[b, a]), node(&[a, b])]);
+    assert_eq!(kept, vec![vec![a, b], vec![b, a]]);
+}
