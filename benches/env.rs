@@ -1,6 +1,6 @@
 //! Environment and planner benchmarks (criterion): one step including mask and
 //! observation, reset, vectorized stepping with random valid actions, and
-//! seconds per case of the heuristic planners and MCTS (single thread).
+//! seconds per case of the heuristic planners, MCTS and the search planners (single thread).
 
 use std::hint::black_box;
 use std::time::Duration;
@@ -102,6 +102,20 @@ fn planners(c: &mut Criterion) {
     case("mcts (200 sims, depth 15)", &|| {
         Box::new(Mcts::new(MctsConfig::default()))
     });
+    // the search planners through the registry, as adr-eval builds them
+    let ck = concat!(env!("CARGO_MANIFEST_DIR"), "/checkpoints/objectwise-randomized");
+    let mut reg = adr::agents::Registry::new(MctsConfig::default(), adr::ppo::agent::checkpoint_net);
+    for spec in [
+        "beam:width=16,top_k=8".to_string(),
+        format!("policy-rollout:policy={ck},top_k=8"),
+        format!("puct:policy={ck},sims=100"),
+        format!("puct:policy={ck},sims=100,batch=8"),
+    ] {
+        let items: Vec<&str> = spec.split(',').collect();
+        let specs = adr::agents::parse_planners(&items).expect("spec");
+        let f = reg.build(&specs[0]).expect("planner");
+        case(&f.label(), &|| f.build());
+    }
     g.finish();
 }
 

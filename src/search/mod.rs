@@ -169,6 +169,17 @@ impl Base {
     }
 }
 
+/// A copy of `env` whose transfer table is computed at every step together with the mask, in
+/// one pass, for search that reads the observation at nearly every state it visits (PUCT node
+/// evaluations, rollout candidates). Decisions are the same either way; only the work differs.
+/// Beam search keeps the lazy default: its greedy completions profit from the per-object rows
+/// the lazy path caches, which the eager path does not build (measured: 20–60 % slower eager).
+pub fn search_copy(env: &AdrEnv) -> AdrEnv {
+    let mut e = env.clone();
+    e.set_eager_transfers(true);
+    e
+}
+
 /// A complete plan from some state: its actions and the sum of their rewards.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Plan {

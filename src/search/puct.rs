@@ -32,6 +32,10 @@
 //!   the root deterministic (top-k by prior). This follows the paper and the
 //!   description of DeepMind's `mctx`.
 //!
+//! With `batch = k > 1` (PUCT root), k descents are made before any is backed
+//! up, each adding a virtual visit along its path so the next one explores
+//! elsewhere, and their k new leaves are evaluated in one network pass.
+//!
 //! With `reuse`, the subtree under the played action is kept for the next
 //! decision. Gumbel's Sequential Halving counts only the visits of the current
 //! decision, so a reused subtree keeps its values but not its schedule.
@@ -44,7 +48,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::baselines::{Score, greedy_return};
 use crate::env::AdrEnv;
 use crate::planner::{NetSource, Planner, valid_actions};
-use crate::search::NetBatch;
+use crate::search::{NetBatch, search_copy};
 
 /// How values are backed up.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -87,6 +91,9 @@ pub struct PuctConfig {
     pub c_scale: f64,
     /// Keep the played action's subtree.
     pub reuse: bool,
+    /// Leaves evaluated per network pass (PUCT root; virtual visits keep a batch's descents
+    /// apart). 1 = one simulation at a time.
+    pub batch: usize,
     /// Seed mixed with each episode's seed (Gumbel draws).
     pub seed: u64,
     /// The network for priors and values; `None`: uniform prior, greedy-completion values.
@@ -106,6 +113,7 @@ impl Default for PuctConfig {
             c_visit: 50.0,
             c_scale: 0.1,
             reuse: true,
+            batch: 1,
             seed: 0,
             net: None,
         }
@@ -206,48 +214,72 @@ impl Puct {
 
     /// Evaluate node `id` and create its edges; returns the leaf value.
     fn expand(&mut self, id: u32) -> f64 {
-        let env = &self.nodes[id as usize].env;
-        let acts: Vec<usize> = valid_actions(env.action_masks()).collect();
-        if acts.is_empty() {
-            let n = &mut self.nodes[id as usize];
-            n.terminal = true;
-            n.expanded = true;
-            return 0.0;
-        }
-        let (logits, v_net) = match self.net.as_mut() {
-            Some(nb) => {
-                nb.evaluate(std::iter::once(env));
-                let l: Vec<f64> = acts.iter().map(|&a| nb.logits[a] as f64).collect();
-                (l, Some(nb.values[0] as f64))
-            }
-            None => (vec![0.0; acts.len()], None),
-        };
-        let lambda = if v_net.is_some() {
-            self.cfg.lambda
-        } else {
-            1.0
-        };
-        let v_greedy = if lambda > 0.0 {
-            greedy_return(&mut env.clone(), Score::Ratio)
-        } else {
-            0.0
-        };
-        let v = lambda * v_greedy + (1.0 - lambda) * v_net.unwrap_or(0.0);
-        let priors = softmax(&logits);
-        let n = &mut self.nodes[id as usize];
-        n.edges = acts
+        self.expand_many(&[id])[0]
+    }
+
+    /// Evaluate the nodes `ids` (unexpanded, distinct) with one network pass and create their
+    /// edges; returns their leaf values.
+    fn expand_many(&mut self, ids: &[u32]) -> Vec<f64> {
+        let nodes = &self.nodes;
+        let live: Vec<u32> = ids
             .iter()
-            .zip(logits.iter().zip(&priors))
-            .map(|(&action, (&logit, &prior))| Edge {
-                action,
-                logit,
-                prior,
-                child: NONE,
-            })
+            .copied()
+            .filter(|&id| nodes[id as usize].env.action_masks().iter().any(|&m| m))
             .collect();
-        n.expanded = true;
-        n.raw_value = v;
-        v
+        let (logits, values) = match self.net.as_mut() {
+            Some(nb) if !live.is_empty() => {
+                nb.evaluate(live.iter().map(|&id| &nodes[id as usize].env));
+                (std::mem::take(&mut nb.logits), Some(std::mem::take(&mut nb.values)))
+            }
+            _ => (Vec::new(), None),
+        };
+        let lambda = if values.is_some() { self.cfg.lambda } else { 1.0 };
+        let na = logits.len() / live.len().max(1);
+        let mut out = Vec::with_capacity(ids.len());
+        for &id in ids {
+            let Some(r) = live.iter().position(|&l| l == id) else {
+                let n = &mut self.nodes[id as usize];
+                n.terminal = true;
+                n.expanded = true;
+                out.push(0.0);
+                continue;
+            };
+            let env = &self.nodes[id as usize].env;
+            let acts: Vec<usize> = valid_actions(env.action_masks()).collect();
+            let l: Vec<f64> = match &values {
+                Some(_) => acts.iter().map(|&a| logits[r * na + a] as f64).collect(),
+                None => vec![0.0; acts.len()],
+            };
+            let v_net = values.as_ref().map_or(0.0, |v| v[r] as f64);
+            let v_greedy = if lambda > 0.0 {
+                greedy_return(&mut env.clone(), Score::Ratio)
+            } else {
+                0.0
+            };
+            let v = lambda * v_greedy + (1.0 - lambda) * v_net;
+            let priors = softmax(&l);
+            let n = &mut self.nodes[id as usize];
+            n.edges = acts
+                .iter()
+                .zip(l.iter().zip(&priors))
+                .map(|(&action, (&logit, &prior))| Edge {
+                    action,
+                    logit,
+                    prior,
+                    child: NONE,
+                })
+                .collect();
+            n.expanded = true;
+            n.raw_value = v;
+            out.push(v);
+        }
+        if let Some(nb) = self.net.as_mut() {
+            nb.logits = logits;
+            if let Some(v) = values {
+                nb.values = v;
+            }
+        }
+        out
     }
 
     fn child(&mut self, id: u32, k: usize) -> u32 {
@@ -383,6 +415,56 @@ impl Puct {
             id = self.child(id, k);
             path.push(id);
         };
+        self.backup(&path, leaf);
+    }
+
+    /// Up to `k` simulations whose new leaves are evaluated together in one network pass. Each
+    /// descent adds a virtual visit along its path, so the next descent of the batch explores
+    /// elsewhere; a descent that reaches a leaf already in the batch ends the batch.
+    fn simulate_batch(&mut self, k: usize) {
+        let mut paths: Vec<Vec<u32>> = Vec::with_capacity(k);
+        let mut leaves: Vec<u32> = Vec::with_capacity(k);
+        for _ in 0..k {
+            let mut path = vec![self.root];
+            let mut id = self.root;
+            let new_leaf = loop {
+                let n = &self.nodes[id as usize];
+                if n.terminal || (n.expanded && n.edges.is_empty()) {
+                    break false;
+                }
+                if !n.expanded {
+                    break true;
+                }
+                let e = self.select_puct(id);
+                id = self.child(id, e);
+                path.push(id);
+            };
+            if new_leaf && leaves.contains(&id) {
+                break;
+            }
+            for &p in &path {
+                self.nodes[p as usize].visits += 1;
+            }
+            if new_leaf {
+                leaves.push(id);
+                paths.push(path);
+            } else {
+                for &p in &path {
+                    self.nodes[p as usize].visits -= 1;
+                }
+                self.backup(&path, 0.0);
+            }
+        }
+        let values = self.expand_many(&leaves);
+        for (path, v) in paths.iter().zip(values) {
+            for &p in path {
+                self.nodes[p as usize].visits -= 1;
+            }
+            self.backup(path, v);
+        }
+    }
+
+    fn backup(&mut self, path: &[u32], leaf: f64) {
         let mut g = leaf;
         for (i, &id) in path.iter().enumerate().rev() {
             // max backup: a leaf holds its evaluation; an inner node the best of its children,
@@ -428,7 +510,7 @@ impl Puct {
             self.nodes.clear();
             self.q_min = f64::INFINITY;
             self.q_max = f64::NEG_INFINITY;
-            self.root = self.push(env.clone(), 0.0, false);
+            self.root = self.push(search_copy(env), 0.0, false);
         }
         self.last.reused_visits = self.nodes[self.root as usize].visits;
     }
@@ -441,7 +523,11 @@ impl Puct {
         match self.cfg.root {
             RootRule::Puct => {
                 while self.last.simulations < sims {
-                    self.simulate(None);
+                    if self.cfg.batch > 1 {
+                        self.simulate_batch(self.cfg.batch.min(sims - self.last.simulations));
+                    } else {
+                        self.simulate(None);
+                    }
                 }
                 let root = &self.nodes[self.root as usize];
                 let mut best: Option<(u32, f64, usize)> = None;

@@ -14,7 +14,7 @@
 
 use crate::env::AdrEnv;
 use crate::planner::Planner;
-use crate::search::{Base, BaseSpec, Plan, PlanCursor, candidates};
+use crate::search::{Base, BaseSpec, Plan, PlanCursor, candidates, search_copy};
 
 /// Rollout settings.
 #[derive(Clone, Debug)]
@@ -63,8 +63,9 @@ impl Planner for PolicyRollout {
         }
         let mut envs: Vec<AdrEnv> = Vec::with_capacity(cands.len());
         let mut rewards = Vec::with_capacity(cands.len());
+        let root = search_copy(env);
         for &a in &cands {
-            let mut e = env.clone();
+            let mut e = root.clone();
             rewards.push(e.step(a).reward);
             envs.push(e);
         }

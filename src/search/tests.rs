@@ -106,6 +106,15 @@ fn planners() -> Vec<(&'static str, Box<dyn Planner>)> {
             })),
         ),
         (
+            "puct-net-batch",
+            Box::new(Puct::new(PuctConfig {
+                simulations: 12,
+                batch: 4,
+                net: Some(net()),
+                ..Default::default()
+            })),
+        ),
+        (
             "gumbel-net-mean",
             Box::new(Puct::new(PuctConfig {
                 simulations: 12,

@@ -395,3 +395,107 @@ fn committed_results_reproduce() {
         assert_eq!(a, b);
     }
 }
+
+/// The search planners through the registry: parameters in labels, a checkpoint-based rollout
+/// never below the checkpoint alone on any case, a best-known file built from the outputs
+/// (plans replayed) and the gap column it fills.
+#[test]
+fn search_planners_best_known_and_gap_column() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("o");
+    let o = eval_bin()
+        .current_dir(root)
+        .args([
+            "checkpoints/objectwise-randomized",
+            "--planners",
+            "greedy-ratio,beam:width=2,top_k=4,policy-rollout:policy=checkpoints/objectwise-randomized,top_k=4",
+            "--scenarios",
+            "time,fuel",
+            "--cases",
+            "3",
+            "--no-plots",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows = adr::eval::report::read_cases_csv(&out.join("cases.csv")).unwrap();
+    let of = |p: &str| -> Vec<&adr::eval::CaseResult> { rows.iter().filter(|r| r.planner == p).collect() };
+    let base = of("objectwise-randomized");
+    let roll = of("policy-rollout:policy=objectwise-randomized,top_k=4");
+    assert_eq!((base.len(), roll.len(), of("beam:width=2,top_k=4").len()), (6, 6, 6));
+    for (b, r) in base.iter().zip(&roll) {
+        assert!(r.reward >= b.reward - 1e-9, "{} {}: rollout {} < policy {}", r.scenario, r.case, r.reward, b.reward);
+    }
+    let best = d.path().join("best_known.csv");
+    let o = eval_bin()
+        .args(["best-known", "--seed", "1000", "--out"])
+        .arg(&best)
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let b = adr::eval::best::read_csv(&best).unwrap();
+    assert_eq!(b.len(), 6);
+    for r in &rows {
+        let k = b.iter().find(|k| k.scenario == r.scenario && k.case_index == r.case_index).unwrap();
+        assert!(k.visits >= r.visits);
+    }
+    // the gap column: greedy-ratio's gap is its mean shortfall against those best plans
+    let o = eval_bin()
+        .args(["--planners", "greedy-ratio", "--scenarios", "time,fuel", "--cases", "3", "--no-plots", "--best-known"])
+        .arg(&best)
+        .arg("--out")
+        .arg(d.path().join("g"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.path().join("g/summary.json")).unwrap()).unwrap();
+    let greedy = of("greedy-ratio");
+    for (i, sc) in ["time", "fuel"].iter().enumerate() {
+        let want: f64 = greedy
+            .iter()
+            .filter(|r| r.scenario == *sc)
+            .map(|r| {
+                let k = b.iter().find(|k| k.scenario == r.scenario && k.case_index == r.case_index).unwrap();
+                (k.visits - r.visits) as f64
+            })
+            .sum::<f64>()
+            / 3.0;
+        let got = s["summary"][i]["gap_visits"].as_f64().unwrap();
+        assert!((got - want).abs() < 1e-12, "{sc}: gap {got} vs {want}");
+    }
+    // a best-known file of other cases is refused
+    let o = eval_bin()
+        .args(["--planners", "greedy-ratio", "--scenarios", "time", "--cases", "3", "--seed", "7", "--no-plots", "--best-known"])
+        .arg(&best)
+        .arg("--out")
+        .arg(d.path().join("h"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("seed 1000"));
+}
+
+#[test]
+fn registry_errors_and_duplicate_labels_are_refused() {
+    let d = tempfile::tempdir().unwrap();
+    for (planners, needle) in [
+        ("beam:widht=3", "beam.widht"),
+        ("puct:sims=many", "puct.sims"),
+        ("greedy-ratio,greedy-ratio", "two planners are labelled `greedy-ratio`"),
+        ("beam,beam:width=16", "labelled `beam`"),
+    ] {
+        let o = eval_bin()
+            .args(["--planners", planners, "--cases", "1", "--no-plots", "--out"])
+            .arg(d.path())
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2), "{planners}");
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(e.contains(needle), "{planners}: {e}");
+    }
+}
