@@ -103,8 +103,12 @@ fn planners(c: &mut Criterion) {
         Box::new(Mcts::new(MctsConfig::default()))
     });
     // the search planners through the registry, as adr-eval builds them
-    let ck = concat!(env!("CARGO_MANIFEST_DIR"), "/checkpoints/objectwise-randomized");
-    let mut reg = adr::agents::Registry::new(MctsConfig::default(), adr::ppo::agent::checkpoint_net);
+    let ck = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/checkpoints/objectwise-randomized"
+    );
+    let mut reg =
+        adr::agents::Registry::new(MctsConfig::default(), adr::ppo::agent::checkpoint_net);
     for spec in [
         "beam:width=16,top_k=8".to_string(),
         format!("policy-rollout:policy={ck},top_k=8"),

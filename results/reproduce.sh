@@ -1,14 +1,27 @@
 #!/usr/bin/env bash
-# Regenerates everything under results/ from the shipped checkpoints (no training).
+# Regenerates everything under results/ from the shipped checkpoints (no training). The search
+# planners' parameters are those of configs/planners.toml, chosen there on held-out fields.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bin=target/release/adr-eval
 [ -x "$bin" ] || cargo build --release --locked
 ck="checkpoints/nominal checkpoints/randomized checkpoints/objectwise-nominal checkpoints/objectwise-randomized"
-# the study's comparison, plus the object-wise policies and MCTS with greedy rollouts
-$bin $ck --planners mcts,mcts-greedy,greedy-ratio,rollout --scenarios nominal,time,fuel --cases 100 --seed 1000 --out results
+ow=checkpoints/objectwise-randomized
+# the best-known reference, an offline budget (about 50 min on 2 cores): a wide beam over greedy
+# completions, a beam over network completions and a long PUCT search
+$bin --planners "beam:width=256,top_k=8,beam:policy=$ow,width=32,top_k=4,puct:policy=$ow,sims=4000,c=0.5,batch=16" \
+    --scenarios nominal,time,fuel --cases 100 --seed 1000 --out results/best-known-search
+# the study's comparison, the object-wise policies, MCTS with greedy rollouts, and the search
+# planners (about 15 min on 2 cores)
+$bin $ck --planners mcts,mcts-greedy,greedy-ratio,rollout --planners-file configs/planners.toml \
+    --scenarios nominal,time,fuel --cases 100 --seed 1000 --out results
+# per case, the best plan found by any of them (each replayed and checked), then the table again
+# with the gap to it
+$bin best-known results results/best-known-search --seed 1000 --out results/best_known.csv
+$bin merge results --out results --best-known results/best_known.csv
+$bin merge results/best-known-search --out results/best-known-search --best-known results/best_known.csv
 # one case per scenario with a step trace, for the mission-timeline figures
-$bin $ck --planners mcts,greedy-ratio,rollout --scenarios nominal,time,fuel --cases 1 --seed 1000 --out results/timeline --trace results/timeline/trace.csv
+$bin $ck --planners mcts,greedy-ratio,rollout,beam:top_k=8 --scenarios nominal,time,fuel --cases 1 --seed 1000 --out results/timeline --trace results/timeline/trace.csv
 # object-wise policies on fields of 20 and 100 debris
 for n in 20 100; do
     $bin checkpoints/objectwise-nominal checkpoints/objectwise-randomized --planners greedy-ratio,rollout --debris $n --cases 100 --seed 1000 --out results/debris-$n

@@ -340,11 +340,14 @@ impl<'a> Params<'a> {
     }
 }
 
+/// Loads a checkpoint as a network for search (`ppo::agent::checkpoint_net`).
+pub type NetLoader = dyn Fn(&Path) -> Result<Arc<dyn NetSource>>;
+
 /// Builds planner factories from specs, loading each checkpoint once.
 pub struct Registry {
     mcts: MctsConfig,
     nets: HashMap<PathBuf, Arc<dyn NetSource>>,
-    load: Box<dyn Fn(&Path) -> Result<Arc<dyn NetSource>>>,
+    load: Box<NetLoader>,
 }
 
 impl Registry {

@@ -33,11 +33,14 @@ pub trait PlannerFactory: Send + Sync {
     }
 }
 
+/// A check of an environment config (see [`PlannerFactory::check`]).
+pub type ConfigCheck = dyn Fn(&EnvConfig) -> Result<()> + Send + Sync;
+
 /// A factory from a closure.
 pub struct FnFactory<F: Fn() -> Box<dyn Planner> + Send + Sync> {
     label: String,
     make: F,
-    check: Option<Box<dyn Fn(&EnvConfig) -> Result<()> + Send + Sync>>,
+    check: Option<Box<ConfigCheck>>,
 }
 
 impl<F: Fn() -> Box<dyn Planner> + Send + Sync> FnFactory<F> {

@@ -229,11 +229,18 @@ impl Puct {
         let (logits, values) = match self.net.as_mut() {
             Some(nb) if !live.is_empty() => {
                 nb.evaluate(live.iter().map(|&id| &nodes[id as usize].env));
-                (std::mem::take(&mut nb.logits), Some(std::mem::take(&mut nb.values)))
+                (
+                    std::mem::take(&mut nb.logits),
+                    Some(std::mem::take(&mut nb.values)),
+                )
             }
             _ => (Vec::new(), None),
         };
-        let lambda = if values.is_some() { self.cfg.lambda } else { 1.0 };
+        let lambda = if values.is_some() {
+            self.cfg.lambda
+        } else {
+            1.0
+        };
         let na = logits.len() / live.len().max(1);
         let mut out = Vec::with_capacity(ids.len());
         for &id in ids {

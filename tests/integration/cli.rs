@@ -277,7 +277,26 @@ fn shipped_configs_parse_and_validate() {
     let mut n = 0;
     for e in std::fs::read_dir(&dir).unwrap() {
         let p = e.unwrap().path();
-        if p.extension().is_some_and(|x| x == "toml") {
+        let planners = p
+            .file_stem()
+            .is_some_and(|s| s.to_string_lossy().starts_with("planners"));
+        if planners {
+            // a planners file: every planner builds (checkpoints load, parameters are known)
+            let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+            let mut reg =
+                adr::agents::Registry::new(Default::default(), move |ck: &std::path::Path| {
+                    adr::ppo::agent::checkpoint_net(&root.join(ck))
+                });
+            let specs = adr::agents::read_planners_file(&p).unwrap();
+            assert!(!specs.is_empty());
+            let labels: Vec<String> = specs
+                .iter()
+                .map(|s| reg.build(s).unwrap().label())
+                .collect();
+            for (i, l) in labels.iter().enumerate() {
+                assert!(!labels[..i].contains(l), "{}: label {l} twice", p.display());
+            }
+        } else if p.extension().is_some_and(|x| x == "toml") {
             let c = adr::ppo::TrainConfig::from_toml(&std::fs::read_to_string(&p).unwrap(), &p)
                 .unwrap();
             c.validate()
@@ -422,12 +441,24 @@ fn search_planners_best_known_and_gap_column() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let rows = adr::eval::report::read_cases_csv(&out.join("cases.csv")).unwrap();
-    let of = |p: &str| -> Vec<&adr::eval::CaseResult> { rows.iter().filter(|r| r.planner == p).collect() };
+    let of = |p: &str| -> Vec<&adr::eval::CaseResult> {
+        rows.iter().filter(|r| r.planner == p).collect()
+    };
     let base = of("objectwise-randomized");
-    let roll = of("policy-rollout:policy=objectwise-randomized,top_k=4");
-    assert_eq!((base.len(), roll.len(), of("beam:width=2,top_k=4").len()), (6, 6, 6));
+    let roll = of("policy-rollout:top_k=4,policy=objectwise-randomized");
+    assert_eq!(
+        (base.len(), roll.len(), of("beam:width=2,top_k=4").len()),
+        (6, 6, 6)
+    );
     for (b, r) in base.iter().zip(&roll) {
-        assert!(r.reward >= b.reward - 1e-9, "{} {}: rollout {} < policy {}", r.scenario, r.case, r.reward, b.reward);
+        assert!(
+            r.reward >= b.reward - 1e-9,
+            "{} {}: rollout {} < policy {}",
+            r.scenario,
+            r.case,
+            r.reward,
+            b.reward
+        );
     }
     let best = d.path().join("best_known.csv");
     let o = eval_bin()
@@ -440,12 +471,24 @@ fn search_planners_best_known_and_gap_column() {
     let b = adr::eval::best::read_csv(&best).unwrap();
     assert_eq!(b.len(), 6);
     for r in &rows {
-        let k = b.iter().find(|k| k.scenario == r.scenario && k.case_index == r.case_index).unwrap();
+        let k = b
+            .iter()
+            .find(|k| k.scenario == r.scenario && k.case_index == r.case_index)
+            .unwrap();
         assert!(k.visits >= r.visits);
     }
     // the gap column: greedy-ratio's gap is its mean shortfall against those best plans
     let o = eval_bin()
-        .args(["--planners", "greedy-ratio", "--scenarios", "time,fuel", "--cases", "3", "--no-plots", "--best-known"])
+        .args([
+            "--planners",
+            "greedy-ratio",
+            "--scenarios",
+            "time,fuel",
+            "--cases",
+            "3",
+            "--no-plots",
+            "--best-known",
+        ])
         .arg(&best)
         .arg("--out")
         .arg(d.path().join("g"))
@@ -453,14 +496,18 @@ fn search_planners_best_known_and_gap_column() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(d.path().join("g/summary.json")).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(d.path().join("g/summary.json")).unwrap())
+            .unwrap();
     let greedy = of("greedy-ratio");
     for (i, sc) in ["time", "fuel"].iter().enumerate() {
         let want: f64 = greedy
             .iter()
             .filter(|r| r.scenario == *sc)
             .map(|r| {
-                let k = b.iter().find(|k| k.scenario == r.scenario && k.case_index == r.case_index).unwrap();
+                let k = b
+                    .iter()
+                    .find(|k| k.scenario == r.scenario && k.case_index == r.case_index)
+                    .unwrap();
                 (k.visits - r.visits) as f64
             })
             .sum::<f64>()
@@ -470,7 +517,18 @@ fn search_planners_best_known_and_gap_column() {
     }
     // a best-known file of other cases is refused
     let o = eval_bin()
-        .args(["--planners", "greedy-ratio", "--scenarios", "time", "--cases", "3", "--seed", "7", "--no-plots", "--best-known"])
+        .args([
+            "--planners",
+            "greedy-ratio",
+            "--scenarios",
+            "time",
+            "--cases",
+            "3",
+            "--seed",
+            "7",
+            "--no-plots",
+            "--best-known",
+        ])
         .arg(&best)
         .arg("--out")
         .arg(d.path().join("h"))
@@ -486,11 +544,21 @@ fn registry_errors_and_duplicate_labels_are_refused() {
     for (planners, needle) in [
         ("beam:widht=3", "beam.widht"),
         ("puct:sims=many", "puct.sims"),
-        ("greedy-ratio,greedy-ratio", "two planners are labelled `greedy-ratio`"),
+        (
+            "greedy-ratio,greedy-ratio",
+            "two planners are labelled `greedy-ratio`",
+        ),
         ("beam,beam:width=16", "labelled `beam`"),
     ] {
         let o = eval_bin()
-            .args(["--planners", planners, "--cases", "1", "--no-plots", "--out"])
+            .args([
+                "--planners",
+                planners,
+                "--cases",
+                "1",
+                "--no-plots",
+                "--out",
+            ])
             .arg(d.path())
             .output()
             .unwrap();
