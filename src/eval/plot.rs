@@ -471,6 +471,27 @@ pub fn write_learning_curves(dir: &Path, stem: &str, curves: &[Curve]) -> Result
     Ok(())
 }
 
+/// A planner label without its budget and batching parameters (`width`, `sims`, `batch`): the
+/// configurations of one curve of the quality-against-compute plot share it.
+pub fn curve_key(label: &str) -> String {
+    let Some((name, params)) = label.split_once(':') else {
+        return label.to_string();
+    };
+    let kept: Vec<&str> = params
+        .split(',')
+        .filter(|p| {
+            !["width=", "sims=", "batch="]
+                .iter()
+                .any(|b| p.starts_with(b))
+        })
+        .collect();
+    if kept.is_empty() {
+        name.to_string()
+    } else {
+        format!("{name}:{}", kept.join(","))
+    }
+}
+
 /// The configurations of `rows` that no other beats: none with at most the median seconds per
 /// case and at least the mean visits, one of them strictly. Sorted by seconds.
 pub fn pareto_front(rows: &[&SummaryRow]) -> Vec<usize> {
@@ -535,11 +556,29 @@ where
         .map_err(perr)?
         .label("Pareto front")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
-    // one colour per planner family (the name before ':')
+    // one colour per planner family (the name before ':'); configurations that differ only in
+    // their budget (width, sims) or batching are joined into one curve
     let fams = first_seen(
         rows.iter()
             .map(|r| r.planner.split(':').next().unwrap_or("")),
     );
+    let keys: Vec<String> = rows.iter().map(|r| curve_key(&r.planner)).collect();
+    for key in first_seen(keys.iter().map(String::as_str)) {
+        let mut pts: Vec<(f64, f64)> = rows
+            .iter()
+            .zip(&keys)
+            .filter(|(_, k)| **k == key)
+            .map(|(r, _)| (r.seconds_median.max(1e-7), r.visits_mean))
+            .collect();
+        if pts.len() < 2 {
+            continue;
+        }
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let fam = key.split(':').next().unwrap_or("");
+        let col = COLORS[fams.iter().position(|f| f == fam).unwrap_or(0) % COLORS.len()];
+        c.draw_series(LineSeries::new(pts, col.mix(0.6).stroke_width(1)))
+            .map_err(perr)?;
+    }
     for (i, r) in rows.iter().enumerate() {
         let fam = r.planner.split(':').next().unwrap_or("");
         let col = COLORS[fams.iter().position(|f| f == fam).unwrap_or(0) % COLORS.len()];
@@ -565,7 +604,8 @@ where
 }
 
 /// Write `quality_<scenario>.{png,svg}` under `dir/plots`: mean visits against median seconds per
-/// case (log axis), one point per planner configuration, with the Pareto front drawn.
+/// case (log axis), one point per planner configuration, budgets of one configuration joined
+/// into a curve ([`curve_key`]), with the Pareto front drawn.
 ///
 /// # Errors
 /// I/O or drawing errors.
@@ -580,4 +620,54 @@ pub fn write_quality_vs_compute(dir: &Path, summary: &[SummaryRow]) -> Result<()
         });
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(planner: &str, secs: f64, visits: f64) -> SummaryRow {
+        SummaryRow {
+            scenario: "nominal".into(),
+            planner: planner.into(),
+            cases: 1,
+            visits_min: 0,
+            visits_max: 0,
+            visits_mean: visits,
+            visits_std: 0.0,
+            refuels_mean: 0.0,
+            dv_used_mean_m_s: 0.0,
+            time_used_mean_h: 0.0,
+            seconds_mean: secs,
+            seconds_median: secs,
+            invalid_actions: 0,
+            gap_visits: None,
+            gap_pct: None,
+        }
+    }
+
+    #[test]
+    fn pareto_front_by_hand() {
+        let rows = [
+            row("a", 1.0, 20.0),
+            row("b", 0.1, 18.0),
+            row("c", 2.0, 19.0), // slower and worse than a
+            row("d", 0.1, 17.0), // as fast as b, worse
+            row("e", 5.0, 25.0),
+        ];
+        let refs: Vec<&SummaryRow> = rows.iter().collect();
+        assert_eq!(pareto_front(&refs), [1, 0, 4]);
+    }
+
+    #[test]
+    fn curve_keys_drop_only_budgets() {
+        assert_eq!(curve_key("beam:width=64,top_k=8"), "beam:top_k=8");
+        assert_eq!(curve_key("beam:top_k=8"), "beam:top_k=8");
+        assert_eq!(
+            curve_key("puct:policy=x,sims=400,c=0.5,batch=16"),
+            "puct:policy=x,c=0.5"
+        );
+        assert_eq!(curve_key("beam:width=4"), "beam");
+        assert_eq!(curve_key("greedy-ratio"), "greedy-ratio");
+    }
 }
