@@ -234,7 +234,15 @@ fn run(args: RunArgs) -> Result<()> {
     for (i, ck) in checkpoints.iter().enumerate() {
         planners.push(
             adr::ppo::agent::checkpoint_planner(ck, args.label.get(i).cloned())
-                .with_context(|| format!("loading checkpoint {}", ck.display()))?,
+                .with_context(|| {
+                    let s = ck.to_string_lossy();
+                    let hint = if s.contains(':') || s.contains('=') {
+                        " (a planner spec? planners go after --planners, separated by commas: --planners a,b:k=v,c)"
+                    } else {
+                        ""
+                    };
+                    format!("loading checkpoint {}{hint}", ck.display())
+                })?,
         );
     }
     let mut specs = if study_default {
