@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::{AdrEnv, DebrisField, EnvConfig, Scenario};
 use crate::error::{Error, Result, write_atomic};
-use crate::eval::report::{SummaryRow, first_seen};
+use crate::eval::report::{SummaryRow, csv_bytes, first_seen, read_rows};
 use crate::eval::{CaseResult, parse_plan};
 
 /// One row of `best_known.csv`.
@@ -146,18 +146,7 @@ pub fn verify(rows: &[BestKnown], env: &EnvConfig) -> Result<()> {
 /// # Errors
 /// I/O.
 pub fn write_csv(path: &Path, rows: &[BestKnown]) -> Result<()> {
-    let mut w = csv::WriterBuilder::new()
-        .has_headers(false)
-        .from_writer(Vec::new());
-    w.write_record(BEST_COLUMNS)
-        .map_err(|e| Error::Other(e.to_string()))?;
-    for r in rows {
-        w.serialize(r).map_err(|e| Error::Other(e.to_string()))?;
-    }
-    write_atomic(
-        path,
-        &w.into_inner().map_err(|e| Error::Other(e.to_string()))?,
-    )
+    write_atomic(path, &csv_bytes(rows, &BEST_COLUMNS)?)
 }
 
 /// Read a `best_known.csv`.
@@ -165,31 +154,7 @@ pub fn write_csv(path: &Path, rows: &[BestKnown]) -> Result<()> {
 /// # Errors
 /// I/O, other columns, or a malformed row (with its line).
 pub fn read_csv(path: &Path) -> Result<Vec<BestKnown>> {
-    let mut r = csv::Reader::from_path(path)
-        .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
-    let hdr: Vec<String> = r
-        .headers()
-        .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?
-        .iter()
-        .map(String::from)
-        .collect();
-    if hdr != BEST_COLUMNS {
-        return Err(Error::FieldCsv {
-            path: path.into(),
-            line: 1,
-            message: format!("expected columns {}", BEST_COLUMNS.join(",")),
-        });
-    }
-    r.deserialize()
-        .enumerate()
-        .map(|(i, row)| {
-            row.map_err(|e| Error::FieldCsv {
-                path: path.into(),
-                line: i + 2,
-                message: e.to_string(),
-            })
-        })
-        .collect()
+    read_rows(path, &BEST_COLUMNS)
 }
 
 /// Fill the gap columns of `summary` from `results` against `best` (matched by scenario and case

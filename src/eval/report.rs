@@ -193,7 +193,7 @@ pub const TRACE_COLUMNS: [&str; 12] = [
     "reward",
 ];
 
-fn csv_bytes<T: Serialize>(rows: &[T], header: &[&str]) -> Result<Vec<u8>> {
+pub(crate) fn csv_bytes<T: Serialize>(rows: &[T], header: &[&str]) -> Result<Vec<u8>> {
     let mut w = csv::WriterBuilder::new()
         .has_headers(false)
         .from_writer(Vec::new());
@@ -218,19 +218,27 @@ pub fn write_cases_csv(path: &Path, results: &[CaseResult]) -> Result<()> {
 /// # Errors
 /// I/O or a malformed row (with its line).
 pub fn read_cases_csv(path: &Path) -> Result<Vec<CaseResult>> {
+    read_rows(path, &CASE_COLUMNS)
+}
+
+/// Read the rows of a CSV file whose header must be exactly `columns`.
+pub(crate) fn read_rows<T: serde::de::DeserializeOwned>(
+    path: &Path,
+    columns: &[&str],
+) -> Result<Vec<T>> {
     let mut r = csv::Reader::from_path(path)
         .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?;
     let hdr: Vec<String> = r
         .headers()
-        .map_err(|e| Error::Other(e.to_string()))?
+        .map_err(|e| Error::Other(format!("{}: {e}", path.display())))?
         .iter()
         .map(String::from)
         .collect();
-    if hdr != CASE_COLUMNS {
+    if hdr != columns {
         return Err(Error::FieldCsv {
             path: path.into(),
             line: 1,
-            message: format!("expected columns {}", CASE_COLUMNS.join(",")),
+            message: format!("expected columns {}", columns.join(",")),
         });
     }
     r.deserialize()
