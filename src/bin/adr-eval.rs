@@ -188,7 +188,47 @@ fn write_outputs(
     Ok(table)
 }
 
+/// Fail before any case runs if an output path cannot be written: `--out` must be (or become) a
+/// writable directory, `--trace` must not be a directory and its directory must exist.
+fn check_outputs(out: &std::path::Path, trace: Option<&std::path::Path>) -> Result<()> {
+    if out.exists() && !out.is_dir() {
+        bail!("--out {}: exists and is not a directory", out.display());
+    }
+    std::fs::create_dir_all(out)
+        .with_context(|| format!("--out {}: cannot create it", out.display()))?;
+    let probe = out.join(format!(".adr-eval-probe-{}", std::process::id()));
+    std::fs::write(&probe, b"")
+        .with_context(|| format!("--out {}: not writable", out.display()))?;
+    let _ = std::fs::remove_file(&probe);
+    if let Some(t) = trace {
+        if t.is_dir() {
+            bail!("--trace {}: is a directory; give a file name", t.display());
+        }
+        let dir = t
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .unwrap_or(std::path::Path::new("."));
+        if !dir.is_dir() {
+            bail!(
+                "--trace {}: directory {} does not exist",
+                t.display(),
+                dir.display()
+            );
+        }
+    }
+    Ok(())
+}
+
 fn run(args: RunArgs) -> Result<()> {
+    if let Some(t) = args.threads {
+        let max = std::thread::available_parallelism().map_or(1, |n| n.get()) * 4;
+        if t == 0 || t > max {
+            bail!(
+                "--threads {t}: must lie in 1..={max} (4 × this machine's available parallelism)"
+            );
+        }
+    }
+    check_outputs(&args.out, args.trace.as_deref())?;
     if let Some(t) = args.threads {
         rayon::ThreadPoolBuilder::new()
             .num_threads(t)

@@ -567,3 +567,46 @@ fn registry_errors_and_duplicate_labels_are_refused() {
         assert!(e.contains(needle), "{planners}: {e}");
     }
 }
+
+#[test]
+fn bad_threads_and_output_paths_fail_before_any_case_runs() {
+    let d = tempfile::tempdir().unwrap();
+    let file = d.path().join("a-file");
+    std::fs::write(&file, "x").unwrap();
+    let cases: [(Vec<std::ffi::OsString>, &str); 3] = [
+        (
+            vec![
+                "--threads".into(),
+                "100000".into(),
+                "--out".into(),
+                d.path().join("o").into(),
+            ],
+            "--threads 100000",
+        ),
+        (vec!["--out".into(), file.clone().into()], "not a directory"),
+        (
+            vec![
+                "--out".into(),
+                d.path().join("o").into(),
+                "--trace".into(),
+                d.path().into(),
+            ],
+            "is a directory",
+        ),
+    ];
+    for (args, needle) in cases {
+        // 1000 MCTS cases would take minutes: the error must come before any of them
+        let o = eval_bin()
+            .args(["--planners", "mcts", "--cases", "1000", "--no-plots"])
+            .args(&args)
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2), "{needle}");
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(e.contains(needle), "{needle}: {e}");
+        assert!(
+            !d.path().join("o/table.md").exists(),
+            "{needle}: outputs were written"
+        );
+    }
+}
