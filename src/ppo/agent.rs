@@ -6,7 +6,7 @@ use burn::tensor::{Device, Tensor, TensorData};
 
 use crate::env::{AdrEnv, EnvConfig};
 use crate::error::Result;
-use crate::planner::{Planner, PlannerFactory};
+use crate::planner::{Planner, PlannerFactory, PolicyNet};
 use crate::ppo::checkpoint;
 use crate::ppo::dist::argmax_row;
 use crate::ppo::model::ActorCritic;
@@ -14,18 +14,20 @@ use crate::ppo::model::ActorCritic;
 /// Acts with the most probable valid action of a network.
 #[derive(Debug)]
 pub struct PpoPlanner {
-    model: ActorCritic,
-    device: Device,
+    net: NetEval,
     obs: Vec<f32>,
+    logits: Vec<f32>,
+    values: Vec<f32>,
 }
 
 impl PpoPlanner {
     /// A planner over `model` (non-autodiff) on `device`.
     pub fn new(model: ActorCritic, device: Device) -> Self {
         PpoPlanner {
-            model,
-            device,
+            net: NetEval { model, device },
             obs: Vec::new(),
+            logits: Vec::new(),
+            values: Vec::new(),
         }
     }
 
@@ -33,16 +35,9 @@ impl PpoPlanner {
     pub fn logits(&mut self, env: &AdrEnv) -> Vec<f32> {
         self.obs.resize(env.obs_size(), 0.0);
         env.write_observation(&mut self.obs);
-        let x = Tensor::<2>::from_data(
-            TensorData::new(self.obs.clone(), [1, env.obs_size()]),
-            &self.device,
-        );
-        self.model
-            .forward(x)
-            .0
-            .into_data()
-            .try_to_vec::<f32>()
-            .expect("f32 logits")
+        self.net
+            .evaluate(&self.obs, 1, &mut self.logits, &mut self.values);
+        self.logits.clone()
     }
 }
 
@@ -54,6 +49,16 @@ impl Planner for PpoPlanner {
         let logits = self.logits(env);
         Some(argmax_row(&logits, env.action_masks()))
     }
+}
+
+/// Check that `model` (the checkpoint `name`) can act on environments of `cfg`.
+fn check_fits(model: &ActorCritic, name: &str, cfg: &EnvConfig) -> Result<()> {
+    model
+        .check_debris(cfg.n_debris)
+        .map_err(|e| crate::Error::Checkpoint {
+            path: name.into(),
+            message: e.to_string(),
+        })
 }
 
 /// A loaded checkpoint that builds [`PpoPlanner`]s.
@@ -71,13 +76,7 @@ impl PlannerFactory for CheckpointFactory {
         Box::new(PpoPlanner::new(self.model.clone(), self.device.clone()))
     }
     fn check(&self, cfg: &EnvConfig) -> Result<()> {
-        self.model
-            .check_debris(cfg.n_debris)
-            .map_err(|e| crate::Error::Checkpoint {
-                path: self.label.clone().into(),
-                message: e.to_string(),
-            })?;
-        Ok(())
+        check_fits(&self.model, &self.label, cfg)
     }
 }
 
@@ -105,7 +104,7 @@ pub struct NetEval {
     device: Device,
 }
 
-impl crate::planner::PolicyNet for NetEval {
+impl PolicyNet for NetEval {
     fn evaluate(
         &mut self,
         obs: &[f32],
@@ -139,12 +138,7 @@ impl crate::planner::NetSource for CheckpointNet {
         })
     }
     fn check(&self, cfg: &EnvConfig) -> Result<()> {
-        self.model
-            .check_debris(cfg.n_debris)
-            .map_err(|e| crate::Error::Checkpoint {
-                path: self.name.clone().into(),
-                message: e.to_string(),
-            })
+        check_fits(&self.model, &self.name, cfg)
     }
 }
 

@@ -156,17 +156,6 @@ impl Base {
         }
         ret
     }
-
-    /// The base policy's own action in `env`'s state.
-    pub fn action(&mut self, env: &AdrEnv) -> Option<usize> {
-        match self {
-            Base::Greedy(score) => greedy_action(env, *score),
-            Base::Net(nb) => {
-                nb.evaluate(std::iter::once(env));
-                masked_argmax(&nb.logits, env.action_masks())
-            }
-        }
-    }
 }
 
 /// A copy of `env` whose transfer table is computed at every step together with the mask, in

@@ -558,16 +558,15 @@ impl Puct {
 
     fn gumbel_root(&mut self, sims: usize) -> usize {
         let n_edges = self.nodes[self.root as usize].edges.len();
-        let g: Vec<f64> = (0..n_edges)
-            .map(|_| {
-                let u: f64 = self.rng.random::<f64>().max(1e-300);
-                -self.cfg.gumbel_scale * (-u.ln()).max(1e-300).ln()
-            })
-            .collect();
         let g: Vec<f64> = if self.cfg.gumbel_scale == 0.0 {
             vec![0.0; n_edges]
         } else {
-            g
+            (0..n_edges)
+                .map(|_| {
+                    let u: f64 = self.rng.random::<f64>().max(1e-300);
+                    -self.cfg.gumbel_scale * (-u.ln()).max(1e-300).ln()
+                })
+                .collect()
         };
         let max_logit = self.nodes[self.root as usize]
             .edges
