@@ -406,13 +406,7 @@ fn best_known(dirs: &[PathBuf], seed: u64, debris: usize, out: &std::path::Path)
     let env = adr::env::EnvConfig::default();
     eval::best::verify(&rows, &env).context("checking the plans by replay")?;
     eval::best::write_csv(out, &rows).with_context(|| format!("writing {}", out.display()))?;
-    let scen = rows.iter().fold(Vec::<&str>::new(), |mut v, r| {
-        if !v.contains(&r.scenario.as_str()) {
-            v.push(&r.scenario);
-        }
-        v
-    });
-    for s in scen {
+    for s in report::first_seen(rows.iter().map(|r| r.scenario.as_str())) {
         let cell: Vec<_> = rows.iter().filter(|r| r.scenario == s).collect();
         let mean = cell.iter().map(|r| r.visits as f64).sum::<f64>() / cell.len() as f64;
         println!(

@@ -58,7 +58,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// Items in order of first appearance.
-pub(crate) fn first_seen<'a>(it: impl Iterator<Item = &'a str>) -> Vec<String> {
+pub fn first_seen<'a>(it: impl Iterator<Item = &'a str>) -> Vec<String> {
     let mut v: Vec<String> = Vec::new();
     for s in it {
         if !v.iter().any(|x| x == s) {

@@ -201,11 +201,6 @@ impl PlanCursor {
         let a = *self.plan.actions.get(k)?;
         env.action_masks()[a].then_some(a)
     }
-
-    /// The plan being followed.
-    pub fn plan(&self) -> &Plan {
-        &self.plan
-    }
 }
 
 /// Resource slack of a state: the fractions of Δv and time left, summed (ties in search go to
