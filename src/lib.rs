@@ -18,11 +18,12 @@
 //! | [`search`] | beam search, policy rollout, PUCT / Gumbel search | burn, ppo |
 //! | [`ppo`] | MaskablePPO, policy networks, checkpoints (the only burn user) | eval |
 //! | [`eval`] | running planners on fixed cases, tables, CSV/JSON, plots, best-known plans | ppo, mcts, search |
+//! | [`simd`] | the AVX2 / plain switch of the hot loops | everything else |
 //! | [`agents`] | the planner registry (`beam:width=64`): names every planner | — |
 #![warn(missing_docs)]
 
 #[macro_use]
-mod simd;
+pub mod simd;
 
 pub mod agents;
 pub mod baselines;

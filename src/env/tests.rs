@@ -230,3 +230,39 @@ proptest! {
         prop_assert!(e.is_done());
     }
 }
+
+/// The plain build of every AVX2 loop gives the same decisions and the same bits: greedy
+/// episodes on fields of every scenario, with the AVX2 path (where the CPU has it) and then
+/// with the plain path forced. `.ci/run` also runs the golden tests with `ADR_SIMD=plain`.
+#[test]
+fn plain_and_avx2_paths_agree_bit_for_bit() {
+    let episodes = || {
+        let mut out = Vec::new();
+        for (k, sc) in Scenario::ALL.iter().enumerate() {
+            for seed in 0..6u64 {
+                let mut e =
+                    AdrEnv::new(EnvConfig::for_scenario(*sc), 100 * k as u64 + seed).unwrap();
+                let mut p = Greedy(Score::Ratio);
+                let mut trace = Vec::new();
+                run_episode(&mut e, &mut p, Some(&mut trace));
+                let bits: Vec<u32> = e.observation().iter().map(|v| v.to_bits()).collect();
+                out.push((format!("{trace:?}"), bits));
+            }
+        }
+        out
+    };
+    let was_plain = crate::simd::plain_forced();
+    crate::simd::force_plain(false);
+    let fast = episodes();
+    crate::simd::force_plain(true);
+    assert_eq!(crate::simd::active_path(), "plain");
+    let plain = episodes();
+    crate::simd::force_plain(was_plain);
+    assert_eq!(fast.len(), plain.len());
+    for (i, (a, b)) in fast.iter().zip(&plain).enumerate() {
+        assert_eq!(
+            a, b,
+            "episode {i} differs between the AVX2 and plain builds"
+        );
+    }
+}
