@@ -158,6 +158,14 @@ pub fn parse_planners<S: AsRef<str>>(items: &[S]) -> Result<Vec<PlannerSpec>> {
 /// I/O, TOML syntax, or a table without a string `name`, each naming the file.
 pub fn read_planners_file(path: &Path) -> Result<Vec<PlannerSpec>> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    planners_from_toml(&text, path)
+}
+
+/// [`read_planners_file`] on text already read; `path` names it in errors.
+///
+/// # Errors
+/// As [`read_planners_file`], without the I/O.
+pub fn planners_from_toml(text: &str, path: &Path) -> Result<Vec<PlannerSpec>> {
     let bad = |m: String| Error::Toml {
         path: path.to_path_buf(),
         message: m,
@@ -542,6 +550,31 @@ mod tests {
 
     fn no_nets(_: &Path) -> Result<Arc<dyn NetSource>> {
         Err(Error::Other("no checkpoints in this test".into()))
+    }
+
+    proptest::proptest! {
+        /// Arbitrary bytes as a planners file, and arbitrary `--planners` items, never panic:
+        /// specs or an error, and every spec builds or errors.
+        #[test]
+        fn arbitrary_planner_input_never_panics(
+            bytes in proptest::collection::vec(proptest::num::u8::ANY, 0..300),
+            items in proptest::collection::vec("[a-z_:=,.0-9-]{0,24}", 0..4),
+        ) {
+            let text = String::from_utf8_lossy(&bytes);
+            let mut r = Registry::new(MctsConfig::default(), no_nets);
+            for t in [text.to_string(), format!("[[planner]]\nname = \"beam\"\n{text}")] {
+                if let Ok(specs) = planners_from_toml(&t, Path::new("p.toml")) {
+                    for s in &specs {
+                        let _ = r.build(s);
+                    }
+                }
+            }
+            if let Ok(specs) = parse_planners(&items) {
+                for s in &specs {
+                    let _ = r.build(s);
+                }
+            }
+        }
     }
 
     fn labels(items: &[&str]) -> Result<Vec<String>> {

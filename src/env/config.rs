@@ -202,6 +202,31 @@ impl Default for EnvConfig {
     }
 }
 
+/// Altitudes the transfer model holds for (km): above the sensible atmosphere (orbits below
+/// ~160 km decay within days) and inside the near-circular low-Earth-orbit regime (LEO ends at
+/// 2,000 km) that the drift and Hohmann formulas assume. Field CSVs and every altitude setting
+/// are checked against it.
+pub const ALTITUDE_DOMAIN_KM: [f64; 2] = [160.0, 2000.0];
+
+/// Largest Δv budget accepted (km/s): well above any LEO servicer (the study's is 3 km/s) and
+/// small enough that budgets stay meaningful in single precision observations.
+pub const DV_MAX_LIMIT_KM_S: f64 = 20.0;
+
+/// Longest mission accepted (days): one year.
+pub const DURATION_LIMIT_DAYS: f64 = 365.0;
+
+/// `v` in `[lo, hi]` and finite, else an error naming `field`, the value and the domain.
+fn within(field: &str, v: f64, lo: f64, hi: f64, what: &str) -> Result<()> {
+    if v.is_finite() && (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(Error::config(
+            field,
+            format!("{v} is outside [{lo}, {hi}] ({what})"),
+        ))
+    }
+}
+
 fn positive(field: &str, v: f64) -> Result<()> {
     if v.is_finite() && v > 0.0 {
         Ok(())
@@ -264,40 +289,75 @@ impl EnvConfig {
         if self.n_debris > 4096 {
             return Err(Error::config(f("n_debris"), "must be at most 4096"));
         }
+        let dv_what = "Δv budget in km/s";
+        let days_what = "mission duration in days";
         if let Some(v) = self.dv_max_km_s {
             positive(&f("dv_max_km_s"), v)?;
+            within(&f("dv_max_km_s"), v, 0.0, DV_MAX_LIMIT_KM_S, dv_what)?;
         }
         if let Some(v) = self.duration_days {
             positive(&f("duration_days"), v)?;
+            within(&f("duration_days"), v, 0.0, DURATION_LIMIT_DAYS, days_what)?;
         }
-        range(
+        let r = self.randomization;
+        range(&f("randomization.dv_max_km_s"), r.dv_max_km_s, true)?;
+        within(
             &f("randomization.dv_max_km_s"),
-            self.randomization.dv_max_km_s,
-            true,
+            r.dv_max_km_s[1],
+            0.0,
+            DV_MAX_LIMIT_KM_S,
+            dv_what,
         )?;
-        range(
+        range(&f("randomization.duration_days"), r.duration_days, true)?;
+        within(
             &f("randomization.duration_days"),
-            self.randomization.duration_days,
-            true,
+            r.duration_days[1],
+            0.0,
+            DURATION_LIMIT_DAYS,
+            days_what,
         )?;
         positive(&f("mu_km3_s2"), self.mu_km3_s2)?;
         positive(&f("re_km"), self.re_km)?;
-        positive(
+        let [alt_lo, alt_hi] = ALTITUDE_DOMAIN_KM;
+        let alt_what = "altitude in km the near-circular LEO transfer model holds for";
+        within(
             &f("station_altitude_km"),
-            self.station_altitude_km + self.re_km,
+            self.station_altitude_km,
+            alt_lo,
+            alt_hi,
+            alt_what,
         )?;
         range(&f("debris_altitude_km"), self.debris_altitude_km, false)?;
-        if self.debris_altitude_km[0] + self.re_km <= 0.0 {
-            return Err(Error::config(
-                f("debris_altitude_km"),
-                "radius must be positive",
-            ));
+        for v in self.debris_altitude_km {
+            within(&f("debris_altitude_km"), v, alt_lo, alt_hi, alt_what)?;
         }
         range(
             &f("debris_inclination_deg"),
             self.debris_inclination_deg,
             false,
         )?;
+        for v in self.debris_inclination_deg {
+            within(
+                &f("debris_inclination_deg"),
+                v,
+                0.0,
+                180.0,
+                "inclination in degrees",
+            )?;
+        }
+        within(
+            &f("station_inclination_deg"),
+            self.station_inclination_deg,
+            0.0,
+            180.0,
+            "inclination in degrees",
+        )?;
+        if !(self.station_raan_deg.is_finite() && self.station_u0_deg.is_finite()) {
+            return Err(Error::config(
+                f("station_raan_deg"),
+                "station angles must be finite",
+            ));
+        }
         if !(self.debris_raan_half_width_deg >= 0.0 && self.debris_raan_half_width_deg.is_finite())
         {
             return Err(Error::config(

@@ -6,7 +6,7 @@ use std::path::Path;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::env::config::EnvConfig;
+use crate::env::config::{ALTITUDE_DOMAIN_KM, EnvConfig};
 use crate::error::{Error, Result};
 use crate::orbit::{CircularOrbit, DEG, TWO_PI};
 
@@ -80,11 +80,16 @@ impl DebrisField {
         self.debris.is_empty()
     }
 
-    /// Parse CSV text with header `index,altitude_km,inclination_deg,raan_deg,u0_deg`
-    /// (the index column is optional; rows are taken in file order). `re_km` converts altitude to radius.
+    /// Parse CSV text with header `index,altitude_km,inclination_deg,raan_deg,u0_deg`.
+    ///
+    /// The `index` column is optional; when present it must hold 0..N−1, each once, and row k
+    /// of the field is the row whose index is k (file order otherwise). Values must be finite,
+    /// altitudes inside [`ALTITUDE_DOMAIN_KM`] (the transfer model's near-circular LEO regime)
+    /// and inclinations in [0°, 180°]. `re_km` converts altitude to radius.
     ///
     /// # Errors
-    /// [`Error::FieldCsv`] naming the 1-based line of the first malformed row, or an empty field.
+    /// [`Error::FieldCsv`] naming the 1-based line and the column of the first bad value, a
+    /// duplicate or missing index, or an empty field.
     pub fn from_csv_str(text: &str, path: &Path, re_km: f64) -> Result<Self> {
         let err = |line: usize, message: String| Error::FieldCsv {
             path: path.to_path_buf(),
@@ -109,7 +114,10 @@ impl DebrisField {
                 )
             })?;
         }
-        let mut debris = Vec::new();
+        let index_col = col("index");
+        let [alt_lo, alt_hi] = ALTITUDE_DOMAIN_KM;
+        // (index, line, orbit)
+        let mut rows: Vec<(Option<usize>, usize, CircularOrbit)> = Vec::new();
         for rec in rdr.records() {
             let rec = rec.map_err(|e| {
                 let line = e.position().map_or(0, |p| p.line() as usize);
@@ -120,31 +128,86 @@ impl DebrisField {
             for (i, &c) in idx.iter().enumerate() {
                 let s = rec
                     .get(c)
-                    .ok_or_else(|| err(line, format!("missing value for `{}`", need[i])))?;
+                    .ok_or_else(|| err(line, format!("column `{}`: missing value", need[i])))?;
                 v[i] = s
                     .parse::<f64>()
-                    .map_err(|_| err(line, format!("`{}` is not a number: {s:?}", need[i])))?;
+                    .map_err(|_| err(line, format!("column `{}`: not a number: {s:?}", need[i])))?;
                 if !v[i].is_finite() {
-                    return Err(err(line, format!("`{}` is not finite", need[i])));
+                    return Err(err(line, format!("column `{}`: not finite", need[i])));
                 }
             }
-            if v[0] + re_km <= 0.0 {
+            if !(alt_lo..=alt_hi).contains(&v[0]) {
                 return Err(err(
                     line,
-                    format!("altitude {} km is below the Earth's centre", v[0]),
+                    format!(
+                        "column `altitude_km`: {} km is outside [{alt_lo}, {alt_hi}] km, the \
+                         near-circular LEO regime the transfer model holds for",
+                        v[0]
+                    ),
                 ));
             }
-            debris.push(CircularOrbit {
-                r_km: re_km + v[0],
-                inc_rad: v[1] * DEG,
-                raan_rad: v[2] * DEG,
-                u0_rad: v[3] * DEG,
-            });
+            if !(0.0..=180.0).contains(&v[1]) {
+                return Err(err(
+                    line,
+                    format!("column `inclination_deg`: {}° is outside [0°, 180°]", v[1]),
+                ));
+            }
+            let index = match index_col {
+                None => None,
+                Some(c) => {
+                    let s = rec.get(c).unwrap_or("");
+                    Some(s.parse::<usize>().map_err(|_| {
+                        err(
+                            line,
+                            format!("column `index`: not a row index (0, 1, …): {s:?}"),
+                        )
+                    })?)
+                }
+            };
+            rows.push((
+                index,
+                line,
+                CircularOrbit {
+                    r_km: re_km + v[0],
+                    inc_rad: v[1] * DEG,
+                    raan_rad: v[2] * DEG,
+                    u0_rad: v[3] * DEG,
+                },
+            ));
         }
-        if debris.is_empty() {
+        if rows.is_empty() {
             return Err(err(1, "the field has no debris rows".into()));
         }
-        Ok(DebrisField { debris })
+        let n = rows.len();
+        if index_col.is_none() {
+            return Ok(DebrisField {
+                debris: rows.into_iter().map(|r| r.2).collect(),
+            });
+        }
+        let mut placed: Vec<Option<(usize, CircularOrbit)>> = vec![None; n];
+        for (index, line, o) in rows {
+            let k = index.expect("index column present");
+            if k >= n {
+                return Err(err(
+                    line,
+                    format!("column `index`: {k} is out of range: {n} rows need indices 0..{n}"),
+                ));
+            }
+            if let Some((first, _)) = placed[k] {
+                return Err(err(
+                    line,
+                    format!("column `index`: {k} appears twice (first on line {first})"),
+                ));
+            }
+            placed[k] = Some((line, o));
+        }
+        // n rows, all in 0..n, none twice: every index is present
+        Ok(DebrisField {
+            debris: placed
+                .into_iter()
+                .map(|p| p.expect("a permutation").1)
+                .collect(),
+        })
     }
 
     /// Read a field CSV file.
@@ -230,5 +293,60 @@ mod tests {
         assert!(e.contains("line 1") && e.contains("altitude_km"), "{e}");
         let empty = "index,altitude_km,inclination_deg,raan_deg,u0_deg\n";
         assert!(DebrisField::from_csv_str(empty, Path::new("e.csv"), cfg.re_km).is_err());
+    }
+
+    fn csv_err(body: &str) -> String {
+        let text = format!("index,altitude_km,inclination_deg,raan_deg,u0_deg\n{body}");
+        DebrisField::from_csv_str(&text, Path::new("f.csv"), 6378.137)
+            .unwrap_err()
+            .to_string()
+    }
+
+    #[test]
+    fn unphysical_values_and_bad_indices_are_named_by_line_and_column() {
+        for (body, want) in [
+            ("0,750,96,0,10\n1,-100,96,0,10\n", ["line 3", "altitude_km"]),
+            ("0,1e9,96,0,10\n", ["line 2", "altitude_km"]),
+            ("0,750,200,0,10\n", ["line 2", "inclination_deg"]),
+            ("0,750,-1,0,10\n", ["line 2", "inclination_deg"]),
+            ("0,750,96,inf,10\n", ["line 2", "raan_deg"]),
+            ("0,750,96,0,NaN\n", ["line 2", "u0_deg"]),
+            (
+                "0,750,96,0,10\n0,760,96,0,10\n",
+                ["line 3", "appears twice"],
+            ),
+            ("0,750,96,0,10\n2,760,96,0,10\n", ["line 3", "out of range"]),
+            ("-1,750,96,0,10\n", ["line 2", "index"]),
+        ] {
+            let e = csv_err(body);
+            assert!(
+                e.contains("f.csv") && want.iter().all(|w| e.contains(w)),
+                "{body:?}: {e}"
+            );
+        }
+    }
+
+    #[test]
+    fn rows_are_placed_by_their_index() {
+        let text =
+            "index,altitude_km,inclination_deg,raan_deg,u0_deg\n1,760,96,0,10\n0,750,95,0,20\n";
+        let f = DebrisField::from_csv_str(text, Path::new("f.csv"), 6000.0).unwrap();
+        assert_eq!(f.debris[0].r_km, 6750.0);
+        assert_eq!(f.debris[1].r_km, 6760.0);
+        // without the column, file order
+        let text = "altitude_km,inclination_deg,raan_deg,u0_deg\n760,96,0,10\n750,95,0,20\n";
+        let f = DebrisField::from_csv_str(text, Path::new("f.csv"), 6000.0).unwrap();
+        assert_eq!(f.debris[0].r_km, 6760.0);
+    }
+
+    proptest::proptest! {
+        /// Arbitrary bytes never panic the field reader: a field or an error.
+        #[test]
+        fn arbitrary_bytes_never_panic_the_csv_reader(bytes in proptest::collection::vec(proptest::num::u8::ANY, 0..400)) {
+            let text = String::from_utf8_lossy(&bytes);
+            let _ = DebrisField::from_csv_str(&text, Path::new("f.csv"), 6378.137);
+            let with_header = format!("index,altitude_km,inclination_deg,raan_deg,u0_deg\n{text}");
+            let _ = DebrisField::from_csv_str(&with_header, Path::new("f.csv"), 6378.137);
+        }
     }
 }

@@ -335,6 +335,72 @@ impl TrainConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::env::config::{DURATION_LIMIT_DAYS, DV_MAX_LIMIT_KM_S};
+
+    proptest::proptest! {
+        /// Arbitrary bytes as a training config never panic the reader or the validation.
+        #[test]
+        fn arbitrary_bytes_never_panic_the_config_reader(
+            bytes in proptest::collection::vec(proptest::num::u8::ANY, 0..300),
+            key in "(env|ppo|policy)",
+        ) {
+            let text = String::from_utf8_lossy(&bytes);
+            let p = std::path::Path::new("c.toml");
+            for t in [text.to_string(), format!("[{key}]\n{text}")] {
+                if let Ok(c) = TrainConfig::from_toml(&t, p) {
+                    let _ = c.validate();
+                }
+            }
+        }
+
+        /// Any numbers in the env's physical settings end in a valid config or an error naming
+        /// the field, never a panic in validation.
+        #[test]
+        fn extreme_env_numbers_are_refused_or_accepted_never_panic(
+            dv in proptest::num::f64::ANY,
+            days in proptest::num::f64::ANY,
+            alt in proptest::num::f64::ANY,
+        ) {
+            let text = format!("[env]\ndv_max_km_s = {dv:?}\nduration_days = {days:?}\nstation_altitude_km = {alt:?}\n");
+            if let Ok(c) = TrainConfig::from_toml(&text, std::path::Path::new("c.toml")) {
+                match c.validate() {
+                    Ok(_) => proptest::prop_assert!(dv <= DV_MAX_LIMIT_KM_S && days <= DURATION_LIMIT_DAYS),
+                    Err(e) => proptest::prop_assert!(e.to_string().contains("env.")),
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn out_of_domain_env_settings_are_refused_by_name() {
+        for (text, field) in [
+            ("[env]\nduration_days = 1e300\n", "env.duration_days"),
+            ("[env]\ndv_max_km_s = 1e9\n", "env.dv_max_km_s"),
+            (
+                "[env]\nstation_altitude_km = -100\n",
+                "env.station_altitude_km",
+            ),
+            (
+                "[env]\ndebris_altitude_km = [700, 1e9]\n",
+                "env.debris_altitude_km",
+            ),
+            (
+                "[env]\ndebris_inclination_deg = [94, 200]\n",
+                "env.debris_inclination_deg",
+            ),
+            (
+                "[env.randomization]\nduration_days = [1, 1e6]\n",
+                "env.randomization.duration_days",
+            ),
+        ] {
+            let c = TrainConfig::from_toml(text, std::path::Path::new("c.toml")).unwrap();
+            let e = c.validate().unwrap_err();
+            assert!(
+                matches!(&e, Error::Config { field: f, .. } if f == field),
+                "{text}: {e}"
+            );
+        }
+    }
 
     #[test]
     fn defaults_are_sb3s_and_derive_counts() {
