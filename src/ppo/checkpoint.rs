@@ -3,6 +3,13 @@
 //! metadata an evaluator needs (`meta.json`: sizes, env and policy config).
 //! Directories are written under a temporary name and renamed into place, so a
 //! crash never leaves a half-written checkpoint.
+//!
+//! Integrity: `meta.json` records the SHA-256 of `model.bpk` and the network's architecture
+//! (kind, activations, every parameter tensor's shape, the parameter count). Loading checks the
+//! hash, rebuilds the network from `policy` and compares its architecture with the recorded one,
+//! and refuses NaN or infinite weights; each error names the file and what differs. Checkpoints
+//! of the older format (`adr-ppo-1`, no hash) are refused with the upgrade command
+//! (`adr-train --upgrade-checkpoint DIR`), which checks what it can and re-writes them.
 
 use std::path::{Path, PathBuf};
 
@@ -12,11 +19,84 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::EnvConfig;
 use crate::error::{Error, Result, write_atomic};
-use crate::ppo::config::PolicyConfig;
+use crate::ppo::config::{Activation, PolicyConfig, PolicyKind};
 use crate::ppo::model::ActorCritic;
 
 /// Format tag in `meta.json`.
-pub const FORMAT: &str = "adr-ppo-1";
+pub const FORMAT: &str = "adr-ppo-2";
+
+/// The format before hashes and architectures were recorded.
+pub const OLD_FORMAT: &str = "adr-ppo-1";
+
+/// What a network is, recorded beside its weights and checked on load.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Architecture {
+    /// Policy kind.
+    pub kind: PolicyKind,
+    /// Hidden activation of the MLP (and of the object-wise value network).
+    pub activation: Activation,
+    /// Activation of the object-wise per-object network (object-wise only).
+    pub object_activation: Option<Activation>,
+    /// Shape of every parameter tensor, in the module's order.
+    pub shapes: Vec<Vec<usize>>,
+    /// Number of scalar parameters.
+    pub parameters: usize,
+}
+
+impl Architecture {
+    /// The architecture of `model`, built from `policy`.
+    pub fn of(model: &ActorCritic, policy: &PolicyConfig) -> Self {
+        Architecture {
+            kind: policy.kind,
+            activation: policy.activation,
+            object_activation: (policy.kind == PolicyKind::Objectwise)
+                .then_some(policy.object_activation),
+            shapes: model.param_shapes(),
+            parameters: model.num_params(),
+        }
+    }
+
+    /// The first difference from `other` (the recorded one), as `field: recorded vs rebuilt`.
+    fn difference(&self, recorded: &Architecture) -> Option<String> {
+        let d = |f: &str, a: String, b: String| Some(format!("{f}: {a} recorded, {b} rebuilt"));
+        if self.kind != recorded.kind {
+            return d(
+                "kind",
+                format!("{:?}", recorded.kind),
+                format!("{:?}", self.kind),
+            );
+        }
+        if self.activation != recorded.activation {
+            return d(
+                "activation",
+                format!("{:?}", recorded.activation),
+                format!("{:?}", self.activation),
+            );
+        }
+        if self.object_activation != recorded.object_activation {
+            return d(
+                "object_activation",
+                format!("{:?}", recorded.object_activation),
+                format!("{:?}", self.object_activation),
+            );
+        }
+        if self.shapes != recorded.shapes {
+            return d(
+                "shapes",
+                format!("{:?}", recorded.shapes),
+                format!("{:?}", self.shapes),
+            );
+        }
+        if self.parameters != recorded.parameters {
+            return d(
+                "parameters",
+                recorded.parameters.to_string(),
+                self.parameters.to_string(),
+            );
+        }
+        None
+    }
+}
 
 /// What a checkpoint is, beside its weights.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -35,6 +115,41 @@ pub struct Meta {
     pub global_step: u64,
     /// Mean debris visited on the held-out fields at this step (if evaluated).
     pub eval_visits_mean: Option<f64>,
+    /// SHA-256 of `model.bpk`, lower-case hex (filled by [`save_model`]).
+    #[serde(default)]
+    pub model_sha256: String,
+    /// The network (filled by [`save_model`]).
+    #[serde(default)]
+    pub architecture: Option<Architecture>,
+}
+
+impl Meta {
+    /// Metadata of a network trained on `env` with `policy`; hash and architecture are filled
+    /// when it is saved.
+    pub fn new(env: EnvConfig, policy: PolicyConfig, global_step: u64, eval: Option<f64>) -> Self {
+        Meta {
+            format: FORMAT.into(),
+            obs_size: crate::env::obs_size(env.n_debris),
+            n_actions: env.n_debris + 1,
+            env,
+            policy,
+            global_step,
+            eval_visits_mean: eval,
+            model_sha256: String::new(),
+            architecture: None,
+        }
+    }
+}
+
+/// SHA-256 of a file, lower-case hex.
+///
+/// # Errors
+/// [`Error::Io`] when it cannot be read.
+pub fn sha256_file(path: &Path) -> Result<String> {
+    use sha2::Digest;
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let digest = sha2::Sha256::digest(&bytes);
+    Ok(digest.iter().map(|b| format!("{b:02x}")).collect())
 }
 
 fn ck_err(path: &Path, m: impl Into<String>) -> Error {
@@ -75,7 +190,11 @@ pub fn save_model(dir: &Path, model: &ActorCritic, meta: &Meta) -> Result<()> {
         .clone()
         .save_file(&p)
         .map_err(|e| ck_err(&p, e.to_string()))?;
-    let text = serde_json::to_string_pretty(meta).map_err(|e| Error::Other(e.to_string()))?;
+    let mut meta = meta.clone();
+    meta.format = FORMAT.into();
+    meta.model_sha256 = sha256_file(&p)?;
+    meta.architecture = Some(Architecture::of(model, &meta.policy));
+    let text = serde_json::to_string_pretty(&meta).map_err(|e| Error::Other(e.to_string()))?;
     write_atomic(&dir.join("meta.json"), text.as_bytes())
 }
 
@@ -105,6 +224,16 @@ pub fn read_meta(dir: &Path) -> Result<Meta> {
     let text = std::fs::read_to_string(&p).map_err(|e| ck_err(&p, e.to_string()))?;
     let m: Meta =
         serde_json::from_str(&text).map_err(|e| ck_err(&p, format!("corrupt metadata: {e}")))?;
+    if m.format == OLD_FORMAT {
+        return Err(ck_err(
+            &p,
+            format!(
+                "format {OLD_FORMAT:?} records no hash of its weights; check and re-write it \
+                 with `adr-train --upgrade-checkpoint {}`",
+                dir.display()
+            ),
+        ));
+    }
     if m.format != FORMAT {
         return Err(ck_err(
             &p,
@@ -117,12 +246,8 @@ pub fn read_meta(dir: &Path) -> Result<Meta> {
     Ok(m)
 }
 
-/// Load a checkpoint's network onto `device`.
-///
-/// # Errors
-/// [`Error::Checkpoint`] for missing, corrupt or mismatched files.
-pub fn load_model(dir: &Path, device: &Device) -> Result<(ActorCritic, Meta)> {
-    let meta = read_meta(dir)?;
+/// The weights of `dir` into the network `meta.policy` builds, refusing non-finite values.
+fn load_weights(dir: &Path, meta: &Meta, device: &Device) -> Result<ActorCritic> {
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
     let model = ActorCritic::new(&meta.policy, meta.env.n_debris, &mut rng, device)?;
     let p = dir.join("model.bpk");
@@ -132,5 +257,78 @@ pub fn load_model(dir: &Path, device: &Device) -> Result<(ActorCritic, Meta)> {
     let model = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| model.try_load_file(&p)))
         .map_err(|_| ck_err(&p, "corrupt weights (loader panicked)"))?
         .map_err(|e| ck_err(&p, format!("cannot load weights: {e}")))?;
+    if let Some(k) = model.first_non_finite() {
+        let shape = model.param_shapes()[k].clone();
+        return Err(ck_err(
+            &p,
+            format!("parameter tensor {k} (shape {shape:?}) holds NaN or infinite values"),
+        ));
+    }
+    Ok(model)
+}
+
+/// Load a checkpoint's network onto `device`, checking the weights' hash, the architecture and
+/// that every weight is finite.
+///
+/// # Errors
+/// [`Error::Checkpoint`] for missing, corrupt or mismatched files, naming the file and what
+/// differs.
+pub fn load_model(dir: &Path, device: &Device) -> Result<(ActorCritic, Meta)> {
+    let meta = read_meta(dir)?;
+    let mp = dir.join("meta.json");
+    let p = dir.join("model.bpk");
+    if !p.is_file() {
+        return Err(ck_err(&p, "missing weights"));
+    }
+    let hash = sha256_file(&p)?;
+    if hash != meta.model_sha256 {
+        return Err(ck_err(
+            &p,
+            format!(
+                "SHA-256 {hash} differs from {:?} recorded in meta.json: the weights were \
+                 changed or belong to another checkpoint",
+                meta.model_sha256
+            ),
+        ));
+    }
+    let Some(recorded) = &meta.architecture else {
+        return Err(ck_err(&mp, "no `architecture` recorded"));
+    };
+    let model = load_weights(dir, &meta, device)?;
+    if let Some(d) = Architecture::of(&model, &meta.policy).difference(recorded) {
+        return Err(ck_err(
+            &mp,
+            format!(
+                "`policy` builds another network than the recorded `architecture` ({d}); \
+                 meta.json was edited or mixed with another checkpoint's"
+            ),
+        ));
+    }
     Ok((model, meta))
+}
+
+/// Check a checkpoint of the old format ([`OLD_FORMAT`]: its weights load into the network
+/// its `policy` builds, every weight is finite) and re-write its `meta.json` in the current
+/// format, with the hash and architecture. A current-format checkpoint is only verified.
+///
+/// # Errors
+/// [`Error::Checkpoint`] when it does not load or holds non-finite weights (nothing is written).
+pub fn upgrade(dir: &Path, device: &Device) -> Result<Meta> {
+    let p = dir.join("meta.json");
+    let text = std::fs::read_to_string(&p).map_err(|e| ck_err(&p, e.to_string()))?;
+    let mut m: Meta =
+        serde_json::from_str(&text).map_err(|e| ck_err(&p, format!("corrupt metadata: {e}")))?;
+    if m.format == FORMAT {
+        return load_model(dir, device).map(|(_, m)| m);
+    }
+    if m.format != OLD_FORMAT {
+        return Err(ck_err(&p, format!("unknown format {:?}", m.format)));
+    }
+    m.format = FORMAT.into();
+    let model = load_weights(dir, &m, device)?;
+    m.model_sha256 = sha256_file(&dir.join("model.bpk"))?;
+    m.architecture = Some(Architecture::of(&model, &m.policy));
+    let text = serde_json::to_string_pretty(&m).map_err(|e| Error::Other(e.to_string()))?;
+    write_atomic(&p, text.as_bytes())?;
+    load_model(dir, device).map(|(_, m)| m)
 }

@@ -7,7 +7,7 @@
 //! head) with zero biases, drawn from our own seeded RNG so that a seed fixes
 //! the network on every backend.
 
-use burn::module::{Module, Param};
+use burn::module::{Module, ModuleVisitor, Param};
 use burn::nn::Linear;
 use burn::tensor::{Device, Tensor, TensorData, activation};
 use nalgebra::DMatrix;
@@ -347,6 +347,58 @@ impl ActorCritic {
             }
             ActorCritic::Objectwise(_) => Ok(()),
         }
+    }
+
+    /// Shapes of the parameter tensors, in the module's visiting order.
+    pub fn param_shapes(&self) -> Vec<Vec<usize>> {
+        struct Shapes(Vec<Vec<usize>>);
+        impl ModuleVisitor for Shapes {
+            fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<D>>) {
+                self.0.push(p.val().dims().to_vec());
+            }
+        }
+        let mut v = Shapes(Vec::new());
+        self.visit(&mut v);
+        v.0
+    }
+
+    /// Every parameter value, tensors in [`Self::param_shapes`] order, flattened (tests and
+    /// comparisons: `model.bpk` also stores random parameter ids, so equal networks need not
+    /// have equal files).
+    pub fn flat_params(&self) -> Vec<f32> {
+        struct Flat(Vec<f32>);
+        impl ModuleVisitor for Flat {
+            fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<D>>) {
+                let v: Vec<f32> = p.val().into_data().try_to_vec().unwrap_or_default();
+                self.0.extend(v);
+            }
+        }
+        let mut v = Flat(Vec::new());
+        self.visit(&mut v);
+        v.0
+    }
+
+    /// Index (in [`Self::param_shapes`] order) of the first parameter tensor holding a NaN or an
+    /// infinity, if any.
+    pub fn first_non_finite(&self) -> Option<usize> {
+        struct Finite {
+            at: usize,
+            bad: Option<usize>,
+        }
+        impl ModuleVisitor for Finite {
+            fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<D>>) {
+                if self.bad.is_none() {
+                    let v: Vec<f32> = p.val().into_data().try_to_vec().unwrap_or_default();
+                    if !v.iter().all(|x| x.is_finite()) {
+                        self.bad = Some(self.at);
+                    }
+                }
+                self.at += 1;
+            }
+        }
+        let mut v = Finite { at: 0, bad: None };
+        self.visit(&mut v);
+        v.bad
     }
 
     /// Multiply-accumulates of one forward pass (policy + value) for one observation.

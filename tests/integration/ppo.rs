@@ -35,19 +35,7 @@ fn tiny(dir: &std::path::Path) -> TrainConfig {
 }
 
 fn params(m: &adr::ppo::ActorCritic) -> Vec<f32> {
-    struct V(Vec<f32>);
-    impl burn::module::ModuleVisitor for V {
-        fn visit_float<const D: usize>(
-            &mut self,
-            p: &burn::module::Param<burn::tensor::Tensor<D>>,
-        ) {
-            self.0
-                .extend(p.val().into_data().try_to_vec::<f32>().unwrap());
-        }
-    }
-    let mut v = V(Vec::new());
-    m.visit(&mut v);
-    v.0
+    m.flat_params()
 }
 
 #[test]
@@ -180,4 +168,110 @@ fn checkpoints_round_trip_bitwise_and_bad_ones_are_errors() {
         .to_string();
     assert!(e.contains("10 debris") && e.contains("20 debris"), "{e}");
     assert!(f.check(&cfg.env).is_ok());
+}
+
+/// Every way a checkpoint can lie is refused with the file and what differs: a flipped byte,
+/// another run's weights of the same shape, an edited activation, NaN weights, the old format
+/// (until upgraded, which re-checks it).
+#[test]
+fn checkpoint_integrity_is_verified_on_load() {
+    use burn::module::{ModuleMapper, Param};
+    use burn::tensor::Tensor;
+    let root = tempfile::tempdir().unwrap();
+    let run = |name: &str, seed: u64| {
+        let mut cfg = tiny(&root.path().join(name));
+        cfg.total_steps = 256;
+        cfg.seed = seed;
+        train(&cfg, &TrainOptions::default()).unwrap();
+        root.path().join(name).join("latest")
+    };
+    let a = run("a", 1);
+    let b = run("b", 2);
+    let device = adr::ppo::default_device();
+    let load_err = |dir: &std::path::Path| {
+        checkpoint::load_model(dir, &device)
+            .expect_err("refused")
+            .to_string()
+    };
+    let copy = |name: &str| {
+        let d = root.path().join(name);
+        std::fs::create_dir_all(&d).unwrap();
+        for f in ["meta.json", "model.bpk"] {
+            std::fs::copy(a.join(f), d.join(f)).unwrap();
+        }
+        d
+    };
+    let meta_a = checkpoint::read_meta(&a).unwrap();
+    assert_eq!(meta_a.model_sha256.len(), 64);
+    let arch = meta_a.architecture.clone().unwrap();
+    assert_eq!(
+        arch.shapes.len(),
+        12,
+        "two 3-layer MLPs: weight and bias each"
+    );
+    assert_eq!(arch.shapes[0], vec![14 + 12 * 11, 64]);
+
+    // one byte flipped in the middle of the weights
+    let d = copy("flipped");
+    let mut bytes = std::fs::read(d.join("model.bpk")).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x40;
+    std::fs::write(d.join("model.bpk"), bytes).unwrap();
+    let e = load_err(&d);
+    assert!(e.contains("model.bpk") && e.contains("SHA-256"), "{e}");
+
+    // another run's weights, same shapes
+    let d = copy("swapped");
+    std::fs::copy(b.join("model.bpk"), d.join("model.bpk")).unwrap();
+    let e = load_err(&d);
+    assert!(e.contains("another checkpoint"), "{e}");
+
+    // meta.json's activation edited
+    let d = copy("edited");
+    let text = std::fs::read_to_string(d.join("meta.json")).unwrap();
+    assert!(text.contains("\"activation\": \"tanh\""));
+    std::fs::write(
+        d.join("meta.json"),
+        text.replacen("\"activation\": \"tanh\"", "\"activation\": \"relu\"", 1),
+    )
+    .unwrap();
+    let e = load_err(&d);
+    assert!(e.contains("meta.json") && e.contains("activation"), "{e}");
+
+    // NaN weights, saved with a correct hash
+    struct Nan;
+    impl ModuleMapper for Nan {
+        fn map_float<const D: usize>(&mut self, p: Param<Tensor<D>>) -> Param<Tensor<D>> {
+            p.map(|t| t.mul_scalar(f32::NAN))
+        }
+    }
+    let (m, meta) = checkpoint::load_model(&a, &device).unwrap();
+    let d = root.path().join("nan");
+    checkpoint::write_dir(&d, |dir| {
+        checkpoint::save_model(dir, &m.map(&mut Nan), &meta)
+    })
+    .unwrap();
+    let e = load_err(&d);
+    assert!(e.contains("NaN"), "{e}");
+    let e = adr::ppo::agent::checkpoint_planner(&d, None)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("NaN"), "{e}");
+
+    // the old format: refused with the upgrade command, which checks and re-writes it
+    let d = copy("old");
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("meta.json")).unwrap()).unwrap();
+    let o = v.as_object_mut().unwrap();
+    o.insert("format".into(), checkpoint::OLD_FORMAT.into());
+    o.remove("model_sha256");
+    o.remove("architecture");
+    std::fs::write(d.join("meta.json"), v.to_string()).unwrap();
+    let e = load_err(&d);
+    assert!(e.contains("--upgrade-checkpoint"), "{e}");
+    let up = checkpoint::upgrade(&d, &device).unwrap();
+    assert_eq!(up.model_sha256, meta_a.model_sha256);
+    assert_eq!(up.architecture, meta_a.architecture);
+    checkpoint::load_model(&d, &device).unwrap();
 }
