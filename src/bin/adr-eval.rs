@@ -1,6 +1,6 @@
 //! `adr-eval`: compare planners and checkpoints on identical debris fields.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
@@ -127,6 +127,37 @@ struct RunArgs {
     no_plots: bool,
 }
 
+/// The shipped checkpoints `names`, looked up in `./checkpoints` and then in the source tree this
+/// binary was built from, so the study's default comparison runs from any directory on the
+/// machine that built it.
+///
+/// # Errors
+/// When a checkpoint is in neither place, naming both.
+fn shipped_checkpoints(names: &[&str]) -> Result<Vec<PathBuf>> {
+    let roots = [
+        PathBuf::from("checkpoints"),
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("checkpoints"),
+    ];
+    names
+        .iter()
+        .map(|n| {
+            roots
+                .iter()
+                .map(|r| r.join(n))
+                .find(|p| p.join("meta.json").is_file())
+                .ok_or_else(|| {
+                    anyhow::anyhow!(
+                        "the study's default comparison needs the shipped checkpoint `{n}`, \
+                         found neither in {} nor in {}; run from the repository root, or name \
+                         the planners and checkpoints to compare",
+                        roots[0].join(n).display(),
+                        roots[1].join(n).display()
+                    )
+                })
+        })
+        .collect()
+}
+
 fn parse_shard(s: &str) -> Result<(usize, usize)> {
     let (i, n) = s
         .split_once('/')
@@ -154,6 +185,7 @@ fn write_outputs(
     results: &[eval::CaseResult],
     seed: u64,
     cases: usize,
+    run: Option<report::RunRecord>,
     plots: bool,
     best: Option<&[eval::best::BestKnown]>,
 ) -> Result<String> {
@@ -177,6 +209,7 @@ fn write_outputs(
         &report::SummaryFile {
             seed,
             cases,
+            run,
             summary: summary.clone(),
         },
     )
@@ -251,9 +284,11 @@ fn run(args: RunArgs) -> Result<()> {
         None => eval::generated_cases(args.cases, args.seed),
     };
     let total_cases = cases.len();
+    let mut shard_of = None;
     if let Some(s) = &args.shard {
         let (i, n) = parse_shard(s)?;
         cases = eval::shard(cases, i, n)?;
+        shard_of = Some([i, n]);
     }
     let mcts = adr::mcts::MctsConfig {
         simulations: args.mcts_simulations,
@@ -265,11 +300,7 @@ fn run(args: RunArgs) -> Result<()> {
     let mut checkpoints = args.checkpoints.clone();
     if study_default {
         // the study's comparison: the shipped policies, MCTS and the two heuristics
-        checkpoints = ["checkpoints/nominal", "checkpoints/randomized"]
-            .iter()
-            .map(PathBuf::from)
-            .filter(|p| p.join("meta.json").is_file())
-            .collect();
+        checkpoints = shipped_checkpoints(&["nominal", "randomized"])?;
     }
     for (i, ck) in checkpoints.iter().enumerate() {
         planners.push(
@@ -346,11 +377,29 @@ fn run(args: RunArgs) -> Result<()> {
     );
     let ev = eval::evaluate(&spec, &planners, &|| bar.inc(1))?;
     bar.finish_and_clear();
+    let record = report::RunRecord {
+        version: env!("CARGO_PKG_VERSION").into(),
+        planners: labels,
+        scenarios: spec
+            .scenarios
+            .iter()
+            .map(|s| s.name().to_string())
+            .collect(),
+        seed: args.seed,
+        cases: total_cases,
+        debris: spec.env.n_debris,
+        fields: args
+            .fields
+            .as_ref()
+            .map_or("generated".into(), |f| f.display().to_string()),
+        shard: shard_of,
+    };
     let table = write_outputs(
         &args.out,
         &ev.results,
         args.seed,
         total_cases,
+        Some(record),
         !args.no_plots,
         best.as_deref(),
     )?;
@@ -378,6 +427,7 @@ fn merge(
 ) -> Result<()> {
     let mut all = Vec::new();
     let mut meta: Option<report::SummaryFile> = None;
+    let mut records = Vec::new();
     for d in dirs {
         let p = d.join("cases.csv");
         all.extend(report::read_cases_csv(&p).with_context(|| format!("reading {}", p.display()))?);
@@ -386,12 +436,22 @@ fn merge(
             &std::fs::read_to_string(&j).with_context(|| format!("reading {}", j.display()))?,
         )
         .with_context(|| format!("parsing {}", j.display()))?;
+        records.push((d.clone(), s.run.clone()));
         meta.get_or_insert(s);
     }
+    let record = report::check_shards(&records)?;
     let meta = meta.context("no shard directories given")?;
     let merged = eval::merge_results(all);
     let best = best.map(read_best).transpose()?;
-    let table = write_outputs(out, &merged, meta.seed, meta.cases, plots, best.as_deref())?;
+    let table = write_outputs(
+        out,
+        &merged,
+        meta.seed,
+        meta.cases,
+        record,
+        plots,
+        best.as_deref(),
+    )?;
     println!("{table}");
     Ok(())
 }

@@ -20,12 +20,17 @@ struct Cli {
     /// TOML config (a bare name is also looked up in configs/).
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Domain randomisation of Δv (1–3.5 km/s) and duration (1–7 d) at every reset.
+    /// Domain randomisation of Δv (1–3.5 km/s) and duration (1–7 d) at every reset. Alone, it
+    /// trains `configs/randomized.toml`; with `--config`, that config with randomisation on.
     #[arg(long)]
     randomize: bool,
-    /// Continue the run in this directory from its `latest` checkpoint.
-    #[arg(long, conflicts_with_all = ["config", "randomize"])]
+    /// Continue the run in this directory from its `latest` checkpoint. Only --total-steps and
+    /// --quiet may be given with it: anything else would change what the checkpoint holds.
+    #[arg(long, conflicts_with_all = ["config", "randomize", "run_dir", "overwrite"])]
     resume: Option<PathBuf>,
+    /// Delete what the run directory holds before a fresh run (else a non-empty one is refused).
+    #[arg(long)]
+    overwrite: bool,
     /// Override total_steps.
     #[arg(long)]
     total_steps: Option<u64>,
@@ -50,14 +55,30 @@ struct Cli {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+    /// Print the resolved config (file, flags and defaults) as TOML, validate it, and exit.
+    #[arg(long)]
+    print_config: bool,
+    /// Check checkpoints of the older format (their weights load and are finite) and re-write
+    /// their meta.json with the weights' hash and architecture, then exit.
+    #[arg(long, value_name = "DIR", num_args = 1.., exclusive = true)]
+    upgrade_checkpoint: Vec<PathBuf>,
 }
 
+/// A config path as given, else a bare name looked up in `./configs` and then in the `configs/`
+/// of the source tree this binary was built from.
 fn find_config(p: &Path) -> PathBuf {
     if p.exists() || p.components().count() > 1 {
         return p.to_path_buf();
     }
-    let c = Path::new("configs").join(p);
-    if c.exists() { c } else { p.to_path_buf() }
+    [
+        Path::new("configs").join(p),
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("configs")
+            .join(p),
+    ]
+    .into_iter()
+    .find(|c| c.exists())
+    .unwrap_or_else(|| p.to_path_buf())
 }
 
 /// `iters` whole training iterations (rollout + update) of `cfg`, writing no files.
@@ -119,6 +140,20 @@ fn run(cli: Cli) -> Result<()> {
     if cli.bench {
         return bench();
     }
+    if !cli.upgrade_checkpoint.is_empty() {
+        let device = adr::ppo::default_device();
+        for dir in &cli.upgrade_checkpoint {
+            let dir = adr::ppo::checkpoint::resolve(dir)?;
+            let m = adr::ppo::checkpoint::upgrade(&dir, &device)?;
+            println!(
+                "{}: {} (sha256 {})",
+                dir.display(),
+                adr::ppo::checkpoint::FORMAT,
+                m.model_sha256
+            );
+        }
+        return Ok(());
+    }
     let (mut cfg, resume) = if let Some(dir) = &cli.resume {
         (
             train::read_run_config(dir).with_context(|| format!("resuming {}", dir.display()))?,
@@ -129,13 +164,19 @@ fn run(cli: Cli) -> Result<()> {
         let text = std::fs::read_to_string(&path)
             .with_context(|| format!("reading config {}", path.display()))?;
         (TrainConfig::from_toml(&text, &path)?, false)
+    } else if cli.randomize {
+        // the shipped randomized config, so its settings are written once
+        let path = find_config(Path::new("randomized.toml"));
+        let text = std::fs::read_to_string(&path).with_context(|| {
+            format!(
+                "--randomize without --config trains configs/randomized.toml, found neither \
+                 in ./configs nor in {}/configs (give --config)",
+                env!("CARGO_MANIFEST_DIR")
+            )
+        })?;
+        (TrainConfig::from_toml(&text, &path)?, false)
     } else {
-        let mut c = TrainConfig::default();
-        if cli.randomize {
-            c.run_dir = "runs/randomized".into();
-            c.eval_scenarios = adr::env::Scenario::ALL.to_vec();
-        }
-        (c, false)
+        (TrainConfig::default(), false)
     };
     if cli.randomize {
         cfg.env.randomize = true;
@@ -143,16 +184,11 @@ fn run(cli: Cli) -> Result<()> {
     if let Some(v) = cli.total_steps {
         cfg.total_steps = v;
     }
+    // on --resume, any of these that changes a setting is refused by the trainer, naming it
     if let Some(v) = cli.seed {
-        if resume {
-            bail!("--seed cannot change a resumed run");
-        }
         cfg.seed = v;
     }
     if let Some(v) = cli.n_envs {
-        if resume {
-            bail!("--n-envs cannot change a resumed run");
-        }
         cfg.ppo.n_envs = v;
     }
     if let Some(v) = cli.run_dir {
@@ -172,6 +208,13 @@ fn run(cli: Cli) -> Result<()> {
         };
     }
     cfg.validate().context("invalid config")?;
+    if cli.print_config {
+        print!(
+            "{}",
+            toml::to_string_pretty(&cfg).context("printing the config")?
+        );
+        return Ok(());
+    }
     let stop = Arc::new(AtomicBool::new(false));
     {
         let s = stop.clone();
@@ -181,11 +224,12 @@ fn run(cli: Cli) -> Result<()> {
             }
             eprintln!("\nadr-train: stopping after this iteration and writing a checkpoint (Ctrl-C again to abort)");
         })
-        .context("installing the Ctrl-C handler")?;
+        .context("installing the Ctrl-C / SIGTERM handler")?;
     }
     eprintln!("adr-train: run directory {}", cfg.run_dir.display());
     let opts = TrainOptions {
         resume,
+        overwrite: cli.overwrite,
         progress: !cli.quiet,
         stop: Some(stop),
         ..Default::default()

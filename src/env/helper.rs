@@ -120,12 +120,30 @@ fn helper_loop(pool: &'static Pool, i: usize) {
 struct RoundGuard(&'static Pool);
 
 impl RoundGuard {
+    /// Spin until every helper has finished the round. After [`RESCUE`] of waiting, unpark
+    /// every helper again (a spurious wake-up is harmless) and yield between checks: a
+    /// resumed training was once seen waiting forever here on a helper parked with the round
+    /// unstarted, a lost wake-up whose cause was not found; this makes such a wake-up late
+    /// instead of lost.
     fn wait(&self) {
+        let start = Instant::now();
+        let mut spins = 0u32;
         while self.0.remaining.load(Ordering::Acquire) != 0 {
             std::hint::spin_loop();
+            spins = spins.wrapping_add(1);
+            if spins.is_multiple_of(1024) && start.elapsed() >= RESCUE {
+                for t in self.0.threads.get().map_or(&[][..], Vec::as_slice) {
+                    t.unpark();
+                }
+                std::thread::yield_now();
+            }
         }
     }
 }
+
+/// How long a round waits for its helpers before it wakes them again (a round lasts a few
+/// hundred microseconds).
+const RESCUE: Duration = Duration::from_millis(2);
 
 impl Drop for RoundGuard {
     fn drop(&mut self) {

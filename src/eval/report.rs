@@ -1,6 +1,6 @@
 //! Summaries, the study's table, and the CSV / JSON files of an evaluation.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
@@ -292,8 +292,130 @@ pub struct SummaryFile {
     pub seed: u64,
     /// Number of cases per scenario (before sharding).
     pub cases: usize,
+    /// What was run (absent in files of older versions).
+    #[serde(default)]
+    pub run: Option<RunRecord>,
     /// The rows.
     pub summary: Vec<SummaryRow>,
+}
+
+/// What one `adr-eval` run (or shard) evaluated: `merge` combines only shards that agree on
+/// everything here but `shard`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunRecord {
+    /// The `adr` version that wrote it.
+    pub version: String,
+    /// Planner labels (with their non-default parameters), in order.
+    pub planners: Vec<String>,
+    /// Scenario names, in order.
+    pub scenarios: Vec<String>,
+    /// Base seed of generated fields.
+    pub seed: u64,
+    /// Cases per scenario before sharding.
+    pub cases: usize,
+    /// Debris per field.
+    pub debris: usize,
+    /// Where the fields came from: `"generated"` or the CSV directory.
+    pub fields: String,
+    /// `[I, N]` of a shard (0-based I), absent for a whole run.
+    pub shard: Option<[usize; 2]>,
+}
+
+/// Check that the runs in `dirs` (each with its record) are the shards of one run: all records
+/// present and equal but for `shard`, every shard `0..N` given exactly once. A single whole run
+/// (or an older output without a record) passes as it is. Returns the merged record (no
+/// `shard`), if any.
+///
+/// # Errors
+/// [`Error::Other`] naming the directories and the field that disagrees, a shard given twice
+/// or the shards missing.
+pub fn check_shards(dirs: &[(PathBuf, Option<RunRecord>)]) -> Result<Option<RunRecord>> {
+    let err = |m: String| Err(Error::Other(m));
+    match dirs {
+        [] => return err("no shard directories given".into()),
+        [(_, r)] if r.as_ref().is_none_or(|r| r.shard.is_none()) => return Ok(r.clone()),
+        _ => {}
+    }
+    let mut recs = Vec::new();
+    for (d, r) in dirs {
+        match r {
+            Some(r) => recs.push((d, r)),
+            None => {
+                return err(format!(
+                    "{}: summary.json records no run (written by an older adr-eval); re-run \
+                     that shard",
+                    d.display()
+                ));
+            }
+        }
+    }
+    let (d0, r0) = recs[0];
+    for &(d, r) in &recs[1..] {
+        let differs: Option<(&str, String, String)> = if r.version != r0.version {
+            Some(("version", r0.version.clone(), r.version.clone()))
+        } else if r.planners != r0.planners {
+            Some(("planners", r0.planners.join(","), r.planners.join(",")))
+        } else if r.scenarios != r0.scenarios {
+            Some(("scenarios", r0.scenarios.join(","), r.scenarios.join(",")))
+        } else if r.seed != r0.seed {
+            Some(("seed", r0.seed.to_string(), r.seed.to_string()))
+        } else if r.cases != r0.cases {
+            Some(("cases", r0.cases.to_string(), r.cases.to_string()))
+        } else if r.debris != r0.debris {
+            Some(("debris", r0.debris.to_string(), r.debris.to_string()))
+        } else if r.fields != r0.fields {
+            Some(("fields", r0.fields.clone(), r.fields.clone()))
+        } else {
+            None
+        };
+        if let Some((f, a, b)) = differs {
+            return err(format!(
+                "shards disagree on {f}: {} has {a}, {} has {b}",
+                d0.display(),
+                d.display()
+            ));
+        }
+    }
+    let Some([_, n]) = r0.shard else {
+        return err(format!(
+            "{} is a whole run, not a shard; merge combines the outputs of --shard I/N",
+            d0.display()
+        ));
+    };
+    let mut seen: Vec<Option<&PathBuf>> = vec![None; n];
+    for &(d, r) in &recs {
+        match r.shard {
+            Some([i, m]) if m == n && i < n => {
+                if let Some(prev) = seen[i] {
+                    return err(format!(
+                        "shard {i}/{n} given twice: {} and {}",
+                        prev.display(),
+                        d.display()
+                    ));
+                }
+                seen[i] = Some(d);
+            }
+            other => {
+                return err(format!(
+                    "shards disagree on shard count: {} is shard {i}/{n}, {} is {}",
+                    d0.display(),
+                    d.display(),
+                    other.map_or("a whole run".into(), |[i, m]| format!("shard {i}/{m}")),
+                    i = r0.shard.map_or(0, |s| s[0])
+                ));
+            }
+        }
+    }
+    let missing: Vec<String> = (0..n)
+        .filter(|&i| seen[i].is_none())
+        .map(|i| format!("{i}/{n}"))
+        .collect();
+    if !missing.is_empty() {
+        return err(format!("shard {} missing", missing.join(", ")));
+    }
+    let mut r = r0.clone();
+    r.shard = None;
+    Ok(Some(r))
 }
 
 /// Write the JSON summary.
@@ -361,5 +483,75 @@ mod tests {
         let text = std::fs::read_to_string(&p).unwrap();
         assert!(text.starts_with(&CASE_COLUMNS.join(",")));
         assert_eq!(read_cases_csv(&p).unwrap(), rs);
+    }
+
+    fn rec(shard: Option<[usize; 2]>) -> RunRecord {
+        RunRecord {
+            version: "0.1.0".into(),
+            planners: vec!["greedy-ratio".into(), "beam:width=4".into()],
+            scenarios: vec!["nominal".into()],
+            seed: 1000,
+            cases: 10,
+            debris: 50,
+            fields: "generated".into(),
+            shard,
+        }
+    }
+
+    #[test]
+    fn shards_merge_only_when_they_are_one_run_each_once() {
+        let d = |s: &str| PathBuf::from(s);
+        let ok = check_shards(&[
+            (d("b"), Some(rec(Some([1, 2])))),
+            (d("a"), Some(rec(Some([0, 2])))),
+        ])
+        .unwrap()
+        .unwrap();
+        assert_eq!(ok, rec(None));
+        // one whole run passes as it is, with or without a record; one shard alone does not
+        assert_eq!(check_shards(&[(d("a"), None)]).unwrap(), None);
+        assert_eq!(
+            check_shards(&[(d("a"), Some(rec(None)))]).unwrap(),
+            Some(rec(None))
+        );
+        assert!(
+            check_shards(&[(d("a"), Some(rec(Some([0, 2]))))])
+                .unwrap_err()
+                .to_string()
+                .contains("shard 1/2 missing")
+        );
+        let e = |v: &[(PathBuf, Option<RunRecord>)]| check_shards(v).unwrap_err().to_string();
+        let twice = e(&[
+            (d("a"), Some(rec(Some([0, 2])))),
+            (d("b"), Some(rec(Some([0, 2])))),
+        ]);
+        assert!(
+            twice.contains("0/2 given twice") && twice.contains('b'),
+            "{twice}"
+        );
+        let missing = e(&[
+            (d("a"), Some(rec(Some([0, 3])))),
+            (d("c"), Some(rec(Some([2, 3])))),
+        ]);
+        assert!(missing.contains("shard 1/3 missing"), "{missing}");
+        let mut other = rec(Some([1, 2]));
+        other.seed = 1001;
+        let seed = e(&[(d("a"), Some(rec(Some([0, 2])))), (d("b"), Some(other))]);
+        assert!(seed.contains("seed") && seed.contains("1001"), "{seed}");
+        let mut other = rec(Some([1, 2]));
+        other.planners.pop();
+        assert!(
+            e(&[(d("a"), Some(rec(Some([0, 2])))), (d("b"), Some(other))]).contains("planners")
+        );
+        let mut other = rec(Some([1, 2]));
+        other.debris = 20;
+        assert!(e(&[(d("a"), Some(rec(Some([0, 2])))), (d("b"), Some(other))]).contains("debris"));
+        let count = e(&[
+            (d("a"), Some(rec(Some([0, 2])))),
+            (d("b"), Some(rec(Some([1, 3])))),
+        ]);
+        assert!(count.contains("shard count"), "{count}");
+        assert!(e(&[(d("a"), Some(rec(Some([0, 2])))), (d("b"), None)]).contains("older"));
+        assert!(e(&[(d("a"), Some(rec(None))), (d("b"), Some(rec(None)))]).contains("whole run"));
     }
 }

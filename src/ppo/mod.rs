@@ -12,6 +12,7 @@ pub mod config;
 pub mod dist;
 pub mod gae;
 pub mod model;
+pub mod run_dir;
 pub mod train;
 pub mod update;
 

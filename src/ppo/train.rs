@@ -7,7 +7,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use burn::module::{Module, ModuleVisitor, Param};
+use burn::module::Module;
 use burn::optim::AdamConfig;
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::SeedableRng;
@@ -17,11 +17,12 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::{AdrEnv, DebrisField, RngState, Scenario, VecEnv, VecEnvSnapshot, case_seed};
 use crate::error::{Error, Result, write_atomic};
-use crate::ppo::checkpoint::{self, FORMAT, Meta};
+use crate::ppo::checkpoint::{self, Meta};
 use crate::ppo::config::{EVAL_SEED_BASE, LrSchedule, TrainConfig};
 use crate::ppo::dist::{argmax_row, sample_row};
 use crate::ppo::gae::compute_gae;
 use crate::ppo::model::ActorCritic;
+use crate::ppo::run_dir;
 use crate::ppo::update::{
     LossStats, Minibatch, clip_global_norm, normalize, param_ids, sharded_grads,
 };
@@ -114,6 +115,8 @@ pub struct TrainOptions {
     pub max_iterations: Option<u64>,
     /// Write no files at all (benchmarks).
     pub dry: bool,
+    /// Delete what a non-empty run directory holds before a fresh run (else it is refused).
+    pub overwrite: bool,
 }
 
 /// What a training call did.
@@ -259,26 +262,8 @@ fn explained_variance(pred: &[f32], target: &[f32]) -> f64 {
     }
 }
 
-struct Finite(bool);
-impl ModuleVisitor for Finite {
-    fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<D>>) {
-        if self.0 {
-            let v: Vec<f32> = p.val().into_data().try_to_vec().unwrap_or_default();
-            self.0 = v.iter().all(|x| x.is_finite());
-        }
-    }
-}
-
 fn meta_of(cfg: &TrainConfig, step: u64, eval: Option<f64>) -> Meta {
-    Meta {
-        format: FORMAT.into(),
-        obs_size: crate::env::obs_size(cfg.env.n_debris),
-        n_actions: cfg.env.n_debris + 1,
-        env: cfg.env.clone(),
-        policy: cfg.policy.clone(),
-        global_step: step,
-        eval_visits_mean: eval,
-    }
+    Meta::new(cfg.env.clone(), cfg.policy.clone(), step, eval)
 }
 
 /// Read the resolved config of a run directory (`config.toml`).
@@ -324,9 +309,39 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
         last_checkpoint_step: 0,
         last_eval_step: 0,
     };
+    // held until this call returns: a second trainer on the directory is refused
+    let _lock = if opts.dry {
+        None
+    } else {
+        Some(run_dir::RunLock::acquire(&run_dir)?)
+    };
     if opts.resume {
+        let run_cfg = read_run_config(&run_dir)?;
+        run_dir::check_resume(&run_cfg, cfg)?;
         let dir = run_dir.join("latest");
-        let (m, _) = checkpoint::load_model(&dir, &ad)?;
+        if !dir.join("meta.json").is_file() {
+            return Err(Error::Checkpoint {
+                path: dir,
+                message: "the run has no checkpoint to resume from yet (it stopped before its \
+                          first one); start it again with --overwrite"
+                    .into(),
+            });
+        }
+        let (m, meta) = checkpoint::load_model(&dir, &ad)?;
+        if meta.policy != cfg.policy || meta.env != cfg.env {
+            return Err(Error::Checkpoint {
+                path: dir.join("meta.json"),
+                message: format!(
+                    "its {} differs from the run's config.toml; the checkpoint belongs to \
+                     another run",
+                    if meta.policy != cfg.policy {
+                        "policy"
+                    } else {
+                        "env"
+                    }
+                ),
+            });
+        }
         model = m;
         let op = dir.join("optim.bpk");
         optim = optim.load(&op).map_err(|e| Error::Checkpoint {
@@ -341,8 +356,13 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
         })?;
         rng = state.rng.restore()?;
         venv.restore(&state.venv)?;
+        run_dir::repair_for_resume(&run_dir, state.global_step, &LOG_COLUMNS)?;
+        if run_cfg.total_steps != cfg.total_steps {
+            let text = toml::to_string_pretty(cfg).map_err(|e| Error::Other(e.to_string()))?;
+            write_atomic(&run_dir.join("config.toml"), text.as_bytes())?;
+        }
     } else if !opts.dry {
-        std::fs::create_dir_all(&run_dir).map_err(|e| Error::io(&run_dir, e))?;
+        run_dir::check_fresh(&run_dir, opts.overwrite)?;
         let text = toml::to_string_pretty(cfg).map_err(|e| Error::Other(e.to_string()))?;
         write_atomic(&run_dir.join("config.toml"), text.as_bytes())?;
     }
@@ -534,9 +554,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
                 n_stats += 1;
             }
         }
-        let mut fin = Finite(true);
-        model.visit(&mut fin);
-        if !fin.0 {
+        if model.first_non_finite().is_some() {
             return Err(Error::NonFinite {
                 step: state.global_step,
                 message: "a network parameter is NaN or infinite".into(),

@@ -108,6 +108,53 @@ fn sharded_then_merged_equals_unsharded() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // shards that are not one run, each once, are refused by name
+    run(&["--shard", "1/2", "--seed", "1001"], "s1-other-seed");
+    run(&["--shard", "1/3"], "s1-of-3");
+    let o = eval_bin()
+        .args([
+            "--planners",
+            "greedy-ratio",
+            "--scenarios",
+            "time,fuel",
+            "--cases",
+            "5",
+        ])
+        .args(["--no-plots", "--shard", "1/2", "--out"])
+        .arg(d.path().join("s1-one-planner"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for (dirs, want) in [
+        (&["s0", "s0"][..], "given twice"),
+        (&["s0"][..], "shard 1/2 missing"),
+        (&["s0", "s1-other-seed"][..], "seed"),
+        (&["s0", "s1-of-3"][..], "shard count"),
+        (&["s0", "s1-one-planner"][..], "planners"),
+        (&["s0", "full"][..], "shard count"),
+    ] {
+        let o = eval_bin()
+            .arg("merge")
+            .args(dirs.iter().map(|x| d.path().join(x)))
+            .arg("--no-plots")
+            .arg("--out")
+            .arg(d.path().join("refused"))
+            .output()
+            .unwrap();
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && e.contains(want), "{dirs:?}: {e}");
+    }
+    assert!(!d.path().join("refused/cases.csv").exists());
+    let rec: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(d.path().join("merged/summary.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(
+        rec["run"]["planners"],
+        serde_json::json!(["greedy-ratio", "rollout"])
+    );
+    assert_eq!(rec["run"]["cases"], 5);
+    assert!(rec["run"]["shard"].is_null());
     let strip = |dir: &str| {
         let mut r =
             adr::eval::report::read_cases_csv(&d.path().join(dir).join("cases.csv")).unwrap();
@@ -271,6 +318,30 @@ fn adr_train_smoke_run_resume_and_eval_of_its_checkpoint() {
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("learning_rat"));
 }
 
+/// Keys of `stated` whose value equals the default's.
+fn restated_defaults(stated: &toml::Value, defaults: &toml::Value, at: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    if let (Some(s), Some(d)) = (stated.as_table(), defaults.as_table()) {
+        for (k, v) in s {
+            let path = if at.is_empty() {
+                k.clone()
+            } else {
+                format!("{at}.{k}")
+            };
+            match d.get(k) {
+                Some(dv) if v.is_table() => out.extend(restated_defaults(v, dv, &path)),
+                Some(dv)
+                    if dv == v || (v.as_float().is_some() && v.as_float() == dv.as_float()) =>
+                {
+                    out.push(path)
+                }
+                _ => {}
+            }
+        }
+    }
+    out
+}
+
 #[test]
 fn shipped_configs_parse_and_validate() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs");
@@ -297,8 +368,17 @@ fn shipped_configs_parse_and_validate() {
                 assert!(!labels[..i].contains(l), "{}: label {l} twice", p.display());
             }
         } else if p.extension().is_some_and(|x| x == "toml") {
-            let c = adr::ppo::TrainConfig::from_toml(&std::fs::read_to_string(&p).unwrap(), &p)
-                .unwrap();
+            let text = std::fs::read_to_string(&p).unwrap();
+            let c = adr::ppo::TrainConfig::from_toml(&text, &p).unwrap();
+            // settings are written once: a shipped config states only what differs
+            let defaults = toml::Value::try_from(adr::ppo::TrainConfig::default()).unwrap();
+            let stated: toml::Value = text.parse::<toml::Table>().unwrap().into();
+            let restated = restated_defaults(&stated, &defaults, "");
+            assert!(
+                restated.is_empty(),
+                "{}: {restated:?} restate their defaults",
+                p.display()
+            );
             c.validate()
                 .unwrap_or_else(|e| panic!("{}: {e}", p.display()));
             n += 1;
@@ -352,17 +432,28 @@ fn results_do_not_depend_on_the_thread_count() {
     assert_eq!(run("1", "one"), run("2", "two"));
 }
 
-/// The committed results table is reproducible: the shipped checkpoints on the first cases give
-/// the committed numbers (all but wall seconds) exactly.
+/// The committed results table is reproducible: the shipped checkpoints on the first cases, and
+/// the MLP, greedy-ratio and the one-step rollout on all 100 cases of every scenario, give the
+/// committed numbers (all but wall seconds) exactly. `.ci/run` runs this with the plain build
+/// forced too, so both builds are held to every one of these golden cases.
 #[test]
 fn committed_results_reproduce() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
     let committed = adr::eval::report::read_cases_csv(&root.join("results/cases.csv")).unwrap();
     let d = tempfile::tempdir().unwrap();
-    let o = eval_bin()
-        .current_dir(root)
-        .args([
-            "checkpoints/nominal",
+    let run = |args: &[&str], out: &str| {
+        let o = eval_bin()
+            .current_dir(root)
+            .args(args)
+            .args(["--no-plots", "--out"])
+            .arg(d.path().join(out))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        adr::eval::report::read_cases_csv(&d.path().join(out).join("cases.csv")).unwrap()
+    };
+    let mut fresh = run(
+        &[
             "checkpoints/objectwise-nominal",
             "--planners",
             "greedy-ratio",
@@ -370,15 +461,22 @@ fn committed_results_reproduce() {
             "nominal,fuel",
             "--cases",
             "3",
-            "--no-plots",
-            "--out",
-        ])
-        .arg(d.path())
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let fresh = adr::eval::report::read_cases_csv(&d.path().join("cases.csv")).unwrap();
-    assert_eq!(fresh.len(), 2 * 3 * 3);
+        ],
+        "first",
+    );
+    assert_eq!(fresh.len(), 2 * 3 * 2);
+    let all = run(
+        &[
+            "checkpoints/nominal",
+            "--planners",
+            "greedy-ratio,rollout",
+            "--cases",
+            "100",
+        ],
+        "all",
+    );
+    assert_eq!(all.len(), 3 * 3 * 100);
+    fresh.extend(all);
     for r in &fresh {
         let c = committed
             .iter()
@@ -609,4 +707,45 @@ fn bad_threads_and_output_paths_fail_before_any_case_runs() {
             "{needle}: outputs were written"
         );
     }
+}
+
+/// Outside the repository root, the study's default comparison still finds the shipped
+/// checkpoints (in the source tree the binary was built from) instead of dropping their rows,
+/// and `adr-train --randomize` alone trains configs/randomized.toml.
+#[test]
+fn defaults_work_outside_the_repository_root() {
+    let d = tempfile::tempdir().unwrap();
+    let o = eval_bin()
+        .current_dir(d.path())
+        .args([
+            "--cases",
+            "1",
+            "--scenarios",
+            "time",
+            "--mcts-simulations",
+            "10",
+        ])
+        .args(["--no-plots", "--out", "out"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let table = String::from_utf8_lossy(&o.stdout);
+    for row in ["| nominal |", "| randomized |", "| greedy-ratio |"] {
+        assert!(table.contains(row), "{row} missing:\n{table}");
+    }
+    let o = train_bin()
+        .current_dir(d.path())
+        .args(["--randomize", "--print-config"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let printed = String::from_utf8_lossy(&o.stdout);
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let shipped = adr::ppo::TrainConfig::from_toml(
+        &std::fs::read_to_string(root.join("configs/randomized.toml")).unwrap(),
+        root,
+    )
+    .unwrap();
+    let got = adr::ppo::TrainConfig::from_toml(&printed, d.path()).unwrap();
+    assert_eq!(got, shipped);
 }

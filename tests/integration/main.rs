@@ -3,3 +3,4 @@
 mod cli;
 mod ppo;
 mod replay;
+mod run_dir;
