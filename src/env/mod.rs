@@ -9,7 +9,9 @@
 
 pub mod config;
 pub mod field;
+pub mod formulas;
 pub(crate) mod helper;
+pub mod row;
 pub mod sweep;
 pub mod transfer;
 pub mod vec_env;
@@ -21,7 +23,8 @@ use rand_chacha::ChaCha8Rng;
 
 pub use config::{EnvConfig, Mission, Physics, Randomization, Scenario};
 pub use field::{DebrisField, case_seed};
-pub use transfer::{FieldTables, PlaneMode, Transfer};
+pub use row::{FieldTables, Transfer};
+pub use transfer::PlaneMode;
 pub use vec_env::{EpisodeStats, VecEnv, VecEnvSnapshot};
 
 use crate::error::Result;

@@ -1,7 +1,7 @@
 //! The whole transfer table from one object in one pass, for environments that read every
 //! observation (training).
 //!
-//! [`Row::evaluate`](super::transfer::Row::evaluate) works from a cached row of per-candidate
+//! [`Row::evaluate`](super::row::Row::evaluate) works from a cached row of per-candidate
 //! statics: right for search, where thousands of clones share a row. A training environment
 //! sits on each object once per episode, so caching buys nothing there and building the row
 //! (816 candidates) cost as much as evaluating it. [`FieldTables::sweep`] fuses the two: per
@@ -9,286 +9,15 @@
 //! structure-of-arrays tables (vectorised, with AVX2 where the CPU has it), then makes the
 //! same index-ordered choice. It performs the same floating-point operations in the same order
 //! as row build + evaluate, so the two give bit-identical tables (tested).
+//!
+//! Dependencies run one way: this file builds on `formulas.rs` and `row.rs` (for
+//! [`FieldTables`] and [`Transfer`]); neither imports it.
 
-use super::config::Physics;
-use super::transfer::{
-    DV_TOL, FieldTables, J_TIE_KM_S, LEG1_TOL_KM, ObjectStatic, OffsetStatic, Phase, T_TOL,
-    Transfer,
-};
+use super::formulas::{CandTerms, J_TIE_KM_S, LANES, Limits, OffsetSoa, PairStatics, Phase};
+use super::row::{FieldTables, Transfer};
 use crate::orbit::{NodeAngles, TWO_PI};
 
-const PI: f64 = std::f64::consts::PI;
 const INV_TWO_PI: f64 = 1.0 / TWO_PI;
-/// f64 lanes of an AVX2 vector.
-const LANES: usize = 4;
-
-/// Structure-of-arrays copy of the per-(target, fixed offset) statics, target-major.
-/// Flags are 0.0 / 1.0 so that the candidate loop stays branch-free.
-#[derive(Clone, Debug, Default)]
-pub(crate) struct OffsetSoa {
-    pub r_p: Vec<f64>,
-    pub valid: Vec<f64>,
-    pub below: Vec<f64>,
-    pub t2: Vec<f64>,
-    pub dvh2: Vec<f64>,
-    pub v_p: Vec<f64>,
-    pub inv_np: Vec<f64>,
-    pub inv_rho: Vec<f64>,
-    pub sqrt_2rp: Vec<f64>,
-    pub k_part: Vec<f64>,
-}
-
-impl OffsetSoa {
-    /// Entries per target of a table of `n_off` fixed offsets: `n_off` rounded up to whole
-    /// AVX2 vectors (the rest are invalid: all zero).
-    pub(crate) fn stride(n_off: usize) -> usize {
-        n_off.next_multiple_of(LANES)
-    }
-
-    /// `n` entries, all zero (invalid), to be filled with [`fill_radii`].
-    pub(crate) fn zeroed(n: usize) -> Self {
-        let v = || vec![0.0; n];
-        OffsetSoa {
-            r_p: v(),
-            valid: v(),
-            below: v(),
-            t2: v(),
-            dvh2: v(),
-            v_p: v(),
-            inv_np: v(),
-            inv_rho: v(),
-            sqrt_2rp: v(),
-            k_part: v(),
-        }
-    }
-
-    /// Entry `i` back as a struct.
-    pub(crate) fn get(&self, i: usize) -> OffsetStatic {
-        OffsetStatic {
-            r_p: self.r_p[i],
-            valid: self.valid[i] > 0.5,
-            below: self.below[i] > 0.5,
-            t2: self.t2[i],
-            dvh2: self.dvh2[i],
-            v_p: self.v_p[i],
-            inv_np: self.inv_np[i],
-            inv_rho: self.inv_rho[i],
-            sqrt_2rp: self.sqrt_2rp[i],
-            k_part: self.k_part[i],
-        }
-    }
-
-    /// Make every column `n` long.
-    pub(crate) fn resize(&mut self, n: usize) {
-        for v in [
-            &mut self.r_p,
-            &mut self.valid,
-            &mut self.below,
-            &mut self.t2,
-            &mut self.dvh2,
-            &mut self.v_p,
-            &mut self.inv_np,
-            &mut self.inv_rho,
-            &mut self.sqrt_2rp,
-            &mut self.k_part,
-        ] {
-            v.resize(n, 0.0);
-        }
-    }
-}
-
-/// Per-target inputs of [`fill_radii`].
-pub(crate) struct TargetTerms {
-    pub mu: f64,
-    pub r_t: f64,
-    pub v_t: f64,
-    pub n_t: f64,
-    pub u0_t: f64,
-    pub stand_off_km: f64,
-    pub min_drift_offset_km: f64,
-    pub band_lo_km: f64,
-    pub band_hi_km: f64,
-}
-
-impl TargetTerms {
-    /// The target-side statics of phasing radius `rp` (the one formula for them). Valid when it
-    /// drifts (|r_p − r_t| ≥ the minimum offset) and, if `band`, lies in the altitude band.
-    #[inline(always)]
-    pub(crate) fn radius(&self, rp: f64, band: bool) -> OffsetStatic {
-        let rt = self.r_t;
-        let in_band = (rp >= self.band_lo_km - 1e-9) & (rp <= self.band_hi_km + 1e-9);
-        let vp = (self.mu / rp).sqrt();
-        let np = vp / rp;
-        let a = 0.5 * (rp + rt);
-        let tof = PI * (a * a * a / self.mu).sqrt();
-        let sum = rp + rt;
-        OffsetStatic {
-            r_p: rp,
-            valid: ((rp - rt).abs() >= self.min_drift_offset_km) & (in_band | !band),
-            below: rp < rt,
-            t2: tof,
-            dvh2: (vp * ((2.0 * rt / sum).sqrt() - 1.0)).abs()
-                + (self.v_t * (1.0 - (2.0 * rp / sum).sqrt())).abs(),
-            v_p: vp,
-            inv_np: 1.0 / np,
-            inv_rho: 1.0 / (np - self.n_t).abs(),
-            sqrt_2rp: (2.0 * rp).sqrt(),
-            k_part: self.stand_off_km / rt - self.u0_t - self.n_t * tof + PI,
-        }
-    }
-
-    pub(crate) fn new(p: &Physics, t: &ObjectStatic) -> Self {
-        TargetTerms {
-            mu: p.mu,
-            r_t: t.orbit.r_km,
-            v_t: t.v,
-            n_t: t.n,
-            u0_t: t.orbit.u0_rad,
-            stand_off_km: p.stand_off_km,
-            min_drift_offset_km: p.min_drift_offset_km,
-            band_lo_km: p.band_lo_km,
-            band_hi_km: p.band_hi_km,
-        }
-    }
-}
-
-avx2_or_plain! {
-    /// The target-side statics of phasing radii r_p = `r0` + `offsets[i]` to one target, written to
-    /// `out[base..base + offsets.len()]` in one vectorisable loop. A radius is valid when it drifts
-    /// (|r_p − r_t| ≥ the minimum offset) and, if `band`, lies in the altitude band (the fixed
-    /// offsets; the co-elliptic and direct radii have no band test).
-    pub(crate) fn fill_radii(
-        t: &TargetTerms,
-        r0: f64,
-        offsets: &[f64],
-        band: bool,
-        out: &mut OffsetSoa,
-        base: usize,
-    ) {
-        let n = offsets.len();
-        let r = base..base + n;
-        let (r_p, valid, below) = (
-            &mut out.r_p[r.clone()],
-            &mut out.valid[r.clone()],
-            &mut out.below[r.clone()],
-        );
-        let (t2, dvh2, v_p) = (
-            &mut out.t2[r.clone()],
-            &mut out.dvh2[r.clone()],
-            &mut out.v_p[r.clone()],
-        );
-        let (inv_np, inv_rho) = (&mut out.inv_np[r.clone()], &mut out.inv_rho[r.clone()]);
-        let (sqrt_2rp, k_part) = (&mut out.sqrt_2rp[r.clone()], &mut out.k_part[r]);
-        for i in 0..n {
-            let e = t.radius(r0 + offsets[i], band);
-            r_p[i] = e.r_p;
-            valid[i] = if e.valid { 1.0 } else { 0.0 };
-            below[i] = if e.below { 1.0 } else { 0.0 };
-            t2[i] = e.t2;
-            dvh2[i] = e.dvh2;
-            v_p[i] = e.v_p;
-            inv_np[i] = e.inv_np;
-            inv_rho[i] = e.inv_rho;
-            sqrt_2rp[i] = e.sqrt_2rp;
-            k_part[i] = e.k_part;
-        }
-    }
-}
-
-/// What every candidate of one (chaser object, target) pair shares, fixed in time; with
-/// [`candidate`](Self::candidate), the one formula for a candidate's statics that both the row
-/// build and the sweep use.
-#[derive(Clone, Copy)]
-pub(crate) struct PairStatics {
-    ra: f64,
-    va: f64,
-    sqrt_2ra: f64,
-    /// π/sqrt(8μ): leg 1's Hohmann time π·sqrt(((ra + rp)/2)³/μ) is tof_coef·s·sqrt(s), s = ra + rp.
-    tof_coef: f64,
-    /// The chaser's argument of latitude at t = 0.
-    u0_c: f64,
-    /// 2 sin(θ/2).
-    plane: f64,
-    /// The chaser's part of k: its phase at t = 0 plus σ.
-    k_chaser: f64,
-    nt: f64,
-    dv_term: f64,
-    t_term: f64,
-}
-
-/// A candidate's statics from [`PairStatics::candidate`].
-pub(crate) struct CandTerms {
-    pub leg1: bool,
-    pub fixed_t: f64,
-    pub dv_a: f64,
-    pub dv_b: f64,
-    pub k: f64,
-}
-
-impl PairStatics {
-    /// The chaser's part, the same for every target (computed once per chaser); complete it
-    /// with [`to`](Self::to).
-    pub(crate) fn chaser(mu: f64, ca: &ObjectStatic) -> Self {
-        PairStatics {
-            ra: ca.orbit.r_km,
-            va: ca.v,
-            sqrt_2ra: (2.0 * ca.orbit.r_km).sqrt(),
-            tof_coef: PI / (8.0 * mu).sqrt(),
-            u0_c: ca.orbit.u0_rad,
-            plane: 0.0,
-            k_chaser: 0.0,
-            nt: 0.0,
-            dv_term: 0.0,
-            t_term: 0.0,
-        }
-    }
-
-    /// The statics of the pair (this chaser, `tb`) with node angles `geom`.
-    #[inline(always)]
-    pub(crate) fn to(&self, tb: &ObjectStatic, geom: &NodeAngles) -> Self {
-        PairStatics {
-            plane: 2.0 * geom.sin_half,
-            k_chaser: self.u0_c + geom.sigma_rad,
-            nt: tb.n,
-            dv_term: tb.dv_term,
-            t_term: tb.t_term,
-            ..*self
-        }
-    }
-
-    /// Leg 1 present, fixed time t1 + t2 + t_term, total Δv of modes A and B, and the constant
-    /// k of the phase equation, of the candidate with the given target-side statics.
-    #[inline(always)]
-    pub(crate) fn candidate(
-        &self,
-        rp: f64,
-        sqrt_2rp: f64,
-        v_p: f64,
-        t2: f64,
-        dvh2: f64,
-        k_part: f64,
-    ) -> CandTerms {
-        let leg1 = (rp - self.ra).abs() > LEG1_TOL_KM;
-        let sum = self.ra + rp;
-        let q = sum.sqrt();
-        let iq = 1.0 / q;
-        let t1 = if leg1 { self.tof_coef * sum * q } else { 0.0 };
-        let dvh1 = if leg1 {
-            (self.va * (sqrt_2rp * iq - 1.0)).abs() + (v_p * (1.0 - self.sqrt_2ra * iq)).abs()
-        } else {
-            0.0
-        };
-        let a1 = if leg1 { PI } else { 0.0 };
-        let dvh = dvh1 + dvh2 + self.dv_term;
-        CandTerms {
-            leg1,
-            fixed_t: t1 + t2 + self.t_term,
-            dv_a: self.plane * v_p + dvh,
-            dv_b: self.plane * self.va + dvh,
-            k: k_part + self.k_chaser - self.nt * t1 + a1,
-        }
-    }
-}
 
 /// What every candidate of one (chaser, target) pair shares at one time.
 #[derive(Clone, Copy)]
@@ -296,10 +25,8 @@ struct PairTerms {
     stat: PairStatics,
     kappa: f64,
     phase: Phase,
-    /// The resources left (with their tolerances): an option fits when Δv ≤ `dv_lim` and
-    /// Δt ≤ `t_lim`.
-    dv_lim: f64,
-    t_lim: f64,
+    /// The resources left, tolerances applied.
+    lim: Limits,
 }
 
 /// Per-slot results: J (+∞ for an option that does not exist), Δv and Δt. Mode A's block of
@@ -436,7 +163,7 @@ avx2_or_plain! {
             } else {
                 f64::INFINITY
             };
-            let fits = |dv: f64, dt: f64| (dv <= p.dv_lim) & (dt <= p.t_lim);
+            let fits = |dv: f64, dt: f64| p.lim.fits(dv, dt);
             (ja[i], dva[i], dta[i]) = (j_a, dv_a, d_a);
             (jb[i], dvb[i], dtb[i]) = (j_b, dv_b, d_b);
             jfa[i] = if fits(dv_a, d_a) { j_a } else { f64::INFINITY };
@@ -554,7 +281,6 @@ impl FieldTables {
         let stride = OffsetSoa::stride(p.offsets_km.len());
         let n_obj = self.objects.len();
         let u_a = ca.orbit.u0_rad + ca.n * t_s;
-        let dv_lim = dv_rem + DV_TOL;
         let lanes = &mut scratch.lanes;
         lanes.resize(c_n);
         let near = &mut scratch.near;
@@ -572,14 +298,12 @@ impl FieldTables {
             } else {
                 0.0
             };
-            let t_lim = t_rem + T_TOL - extra;
             let geom = scratch.angles[b];
             let terms = PairTerms {
                 stat: chaser.to(tb, &geom),
                 kappa: p.kappa,
                 phase: Phase::new(&geom, tb.n - ca.n, ca.n, u_a, t_s),
-                dv_lim,
-                t_lim,
+                lim: Limits::new(dv_rem, t_rem, extra),
             };
             // the two chaser-dependent radii, then the fixed offsets
             self.chaser_radii(ra, b, near);

@@ -4,7 +4,7 @@
 //! [`PlannerFactory`], runs one episode on the case's field, and records the
 //! outcome; jobs run in parallel with rayon and are sorted back into a fixed
 //! order, so the results (apart from wall-clock seconds) do not depend on the
-//! thread count. This module runs anything that implements [`Planner`]; it does
+//! thread count. This module runs anything that implements [`Planner`](crate::planner::Planner); it does
 //! not name PPO or MCTS.
 
 pub mod best;
