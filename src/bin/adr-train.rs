@@ -26,11 +26,18 @@ struct Cli {
     randomize: bool,
     /// Continue the run in this directory from its `latest` checkpoint. Only --total-steps and
     /// --quiet may be given with it: anything else would change what the checkpoint holds.
-    #[arg(long, conflicts_with_all = ["config", "randomize", "run_dir", "overwrite"])]
+    #[arg(long, conflicts_with_all = ["config", "randomize", "run_dir", "overwrite", "init"])]
     resume: Option<PathBuf>,
     /// Delete what the run directory holds before a fresh run (else a non-empty one is refused).
     #[arg(long)]
     overwrite: bool,
+    /// Warm start PPO from this checkpoint's weights (a distilled one included); recorded as
+    /// the config's `[init]` section.
+    #[arg(long, value_name = "CHECKPOINT")]
+    init: Option<PathBuf>,
+    /// With --init: `fresh` (default) or `carried` optimizer state.
+    #[arg(long, value_name = "fresh|carried", requires = "init")]
+    init_optimizer: Option<String>,
     /// Override total_steps.
     #[arg(long)]
     total_steps: Option<u64>,
@@ -197,6 +204,17 @@ fn run(cli: Cli) -> Result<()> {
     if let Some(dir) = &cli.resume {
         cfg.run_dir = dir.clone();
     }
+    if let Some(ck) = &cli.init {
+        let optimizer = match cli.init_optimizer.as_deref() {
+            None | Some("fresh") => adr::ppo::InitOptimizer::Fresh,
+            Some("carried") => adr::ppo::InitOptimizer::Carried,
+            Some(o) => bail!("--init-optimizer {o}: expected fresh or carried"),
+        };
+        cfg.init = Some(adr::ppo::InitConfig {
+            checkpoint: ck.clone(),
+            optimizer,
+        });
+    }
     if let Some(v) = cli.lr {
         cfg.ppo.learning_rate = v;
     }
@@ -225,6 +243,38 @@ fn run(cli: Cli) -> Result<()> {
             eprintln!("\nadr-train: stopping after this iteration and writing a checkpoint (Ctrl-C again to abort)");
         })
         .context("installing the Ctrl-C / SIGTERM handler")?;
+    }
+    if let Some(dc) = &cfg.distill {
+        if resume {
+            bail!(
+                "{}: a distillation cannot be resumed; start it again with --config ... --overwrite",
+                cfg.run_dir.display()
+            );
+        }
+        let specs = adr::agents::parse_planners(&[dc.expert.as_str()]).context("distill.expert")?;
+        if specs.len() != 1 {
+            bail!("distill.expert: one planner expected, got {}", specs.len());
+        }
+        let mut registry = adr::agents::Registry::new(
+            adr::mcts::MctsConfig::default(),
+            adr::ppo::agent::checkpoint_net,
+        );
+        let expert = registry.build(&specs[0]).context("distill.expert")?;
+        eprintln!(
+            "adr-train: distilling {} into {}",
+            expert.label(),
+            cfg.run_dir.display()
+        );
+        let s = adr::ppo::distill::distill(&cfg, &*expert, cli.overwrite, !cli.quiet, Some(&stop))?;
+        let last = s.rounds.last();
+        println!(
+            "distilled {} rounds ({} labelled states); last agreement {:.3}; best eval/visits_mean {:.2}",
+            s.rounds.len(),
+            last.map_or(0, |l| l.step),
+            last.map_or(f64::NAN, |l| l.agreement),
+            s.best_eval
+        );
+        return Ok(());
     }
     eprintln!("adr-train: run directory {}", cfg.run_dir.display());
     let opts = TrainOptions {

@@ -19,6 +19,29 @@ pub enum LrSchedule {
     Linear,
 }
 
+/// Where a warm-started run's optimizer state comes from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum InitOptimizer {
+    /// A fresh Adam state.
+    #[default]
+    Fresh,
+    /// The checkpoint's `optim.bpk` (a `latest/` directory of a PPO run has one).
+    Carried,
+}
+
+/// The `[init]` section: start from the weights of a compatible checkpoint instead of a random
+/// initialisation (`adr-train --init CHECKPOINT`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitConfig {
+    /// Checkpoint directory (or run directory: its `best/`, else `latest/`).
+    pub checkpoint: PathBuf,
+    /// Optimizer state: `fresh` (default) or `carried`.
+    #[serde(default)]
+    pub optimizer: InitOptimizer,
+}
+
 /// MaskablePPO hyperparameters. Defaults are SB3's.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -181,6 +204,10 @@ pub struct TrainConfig {
     pub eval_scenarios: Vec<Scenario>,
     /// Backend.
     pub backend: BackendKind,
+    /// Distil a search planner instead of running PPO (see [`crate::ppo::distill`]).
+    pub distill: Option<crate::ppo::distill::DistillConfig>,
+    /// Warm start from a checkpoint.
+    pub init: Option<InitConfig>,
 }
 
 /// First seed of the held-out evaluation fields used to choose `best`. `adr-eval`'s cases use
@@ -201,6 +228,8 @@ impl Default for TrainConfig {
             eval_episodes: 32,
             eval_scenarios: vec![Scenario::Nominal],
             backend: BackendKind::Flex,
+            distill: None,
+            init: None,
         }
     }
 }
@@ -234,6 +263,9 @@ impl TrainConfig {
     /// [`Error::Config`] naming the first bad field.
     pub fn validate(&self) -> Result<Derived> {
         self.env.validate("env.")?;
+        if let Some(d) = &self.distill {
+            d.validate()?;
+        }
         let p = &self.ppo;
         let pos = |name: &str, v: f64| {
             if v.is_finite() && v > 0.0 {

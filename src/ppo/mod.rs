@@ -10,13 +10,17 @@ pub mod agent;
 pub mod checkpoint;
 pub mod config;
 pub mod dist;
+pub mod distill;
 pub mod gae;
 pub mod model;
 pub mod run_dir;
 pub mod train;
 pub mod update;
 
-pub use config::{BackendKind, LrSchedule, PolicyConfig, PolicyKind, PpoConfig, TrainConfig};
+pub use config::{
+    BackendKind, InitConfig, InitOptimizer, LrSchedule, PolicyConfig, PolicyKind, PpoConfig,
+    TrainConfig,
+};
 pub use model::ActorCritic;
 
 use burn::tensor::Device;

@@ -361,7 +361,38 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
             let text = toml::to_string_pretty(cfg).map_err(|e| Error::Other(e.to_string()))?;
             write_atomic(&run_dir.join("config.toml"), text.as_bytes())?;
         }
-    } else if !opts.dry {
+    } else if let Some(init) = &cfg.init {
+        // warm start: the weights (and optionally the Adam state) of a compatible checkpoint
+        let dir = checkpoint::resolve(&init.checkpoint)?;
+        let (m, meta) = checkpoint::load_model(&dir, &ad)?;
+        if meta.policy != cfg.policy || meta.env.n_debris != cfg.env.n_debris {
+            return Err(Error::Checkpoint {
+                path: dir.join("meta.json"),
+                message: format!(
+                    "--init needs a network of this run's shape: the checkpoint has {:?} policy \
+                     on {} debris, the config {:?} on {}",
+                    meta.policy, meta.env.n_debris, cfg.policy, cfg.env.n_debris
+                ),
+            });
+        }
+        model = m;
+        if init.optimizer == crate::ppo::config::InitOptimizer::Carried {
+            let op = dir.join("optim.bpk");
+            if !op.is_file() {
+                return Err(Error::Checkpoint {
+                    path: op,
+                    message: "init.optimizer = \"carried\" needs the checkpoint's Adam state \
+                              (a run's latest/ has one; best/ and distilled checkpoints do not)"
+                        .into(),
+                });
+            }
+            optim = optim.load(&op).map_err(|e| Error::Checkpoint {
+                path: op.clone(),
+                message: e.to_string(),
+            })?;
+        }
+    }
+    if !opts.resume && !opts.dry {
         run_dir::check_fresh(&run_dir, opts.overwrite)?;
         let text = toml::to_string_pretty(cfg).map_err(|e| Error::Other(e.to_string()))?;
         write_atomic(&run_dir.join("config.toml"), text.as_bytes())?;

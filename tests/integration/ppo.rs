@@ -275,3 +275,130 @@ fn checkpoint_integrity_is_verified_on_load() {
     assert_eq!(up.architecture, meta_a.architecture);
     checkpoint::load_model(&d, &device).unwrap();
 }
+
+/// DAgger distillation of greedy-ratio into a small MLP: the network comes to agree with its
+/// expert on most states, ends near the expert's own held-out score, and the run writes its
+/// checkpoints (verified on load) and metrics.
+#[test]
+fn distillation_learns_its_expert() {
+    use adr::baselines::{Greedy, Score};
+    use adr::planner::FnFactory;
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = tiny(dir.path());
+    cfg.policy.hidden = vec![64];
+    cfg.eval_episodes = 16;
+    cfg.distill = Some(adr::ppo::distill::DistillConfig {
+        expert: "greedy-ratio".into(),
+        rounds: 4,
+        episodes: 24,
+        epochs: 20,
+        batch_size: 64,
+        learning_rate: 3e-3,
+        ..Default::default()
+    });
+    let expert = FnFactory::new("greedy-ratio", || Box::new(Greedy(Score::Ratio)));
+    let s = adr::ppo::distill::distill(&cfg, &expert, false, false, None).unwrap();
+    assert_eq!(s.rounds.len(), 4);
+    let last = s.rounds.last().unwrap();
+    assert!(last.agreement > 0.6, "agreement {}", last.agreement);
+    assert!(last.agreement > s.rounds[0].agreement + 0.3);
+    // the expert's own held-out score on the same fields
+    let mut total = 0.0;
+    for k in 0..cfg.eval_episodes {
+        let field = adr::env::DebrisField::from_seed(
+            adr::env::case_seed(adr::ppo::config::EVAL_SEED_BASE, k as u64),
+            &cfg.env,
+        );
+        let mut env = AdrEnv::new(cfg.env.clone(), 0).unwrap();
+        env.reset_with(&field, cfg.env.mission());
+        total += run_episode(&mut env, &mut Greedy(Score::Ratio), None).visits as f64;
+    }
+    let expert_eval = total / cfg.eval_episodes as f64;
+    assert!(
+        s.best_eval >= expert_eval - 0.5,
+        "distilled {} vs expert {expert_eval}",
+        s.best_eval
+    );
+    let device = adr::ppo::default_device();
+    let (m, _) = checkpoint::load_model(&dir.path().join("best"), &device).unwrap();
+    assert_eq!(m.flat_params().len(), s.model.flat_params().len());
+    let csv = std::fs::read_to_string(dir.path().join("metrics.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 4);
+    // a second distillation into the same directory is refused
+    let e = adr::ppo::distill::distill(&cfg, &expert, false, false, None)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("--overwrite"), "{e}");
+}
+
+/// `--init`: PPO starts from a compatible checkpoint's weights (with a fresh or the carried
+/// Adam state); a checkpoint of another shape, or `carried` without an Adam state, is refused.
+#[test]
+fn warm_start_from_a_checkpoint() {
+    let root = tempfile::tempdir().unwrap();
+    let mut a = tiny(&root.path().join("a"));
+    a.total_steps = 256;
+    let first = train(&a, &TrainOptions::default()).unwrap();
+    let start = |init: adr::ppo::InitConfig, policy: Option<Vec<usize>>| {
+        let mut b = tiny(&root.path().join("b"));
+        if let Some(h) = policy {
+            b.policy.hidden = h;
+        }
+        b.init = Some(init);
+        train(
+            &b,
+            &TrainOptions {
+                dry: true,
+                max_iterations: Some(0),
+                ..Default::default()
+            },
+        )
+    };
+    for (dir, optimizer) in [
+        ("a/latest", adr::ppo::InitOptimizer::Fresh),
+        ("a/latest", adr::ppo::InitOptimizer::Carried),
+        ("a/best", adr::ppo::InitOptimizer::Fresh),
+    ] {
+        let s = start(
+            adr::ppo::InitConfig {
+                checkpoint: root.path().join(dir),
+                optimizer,
+            },
+            None,
+        )
+        .unwrap();
+        let want = if dir.ends_with("latest") {
+            params(&first.model)
+        } else {
+            let device = adr::ppo::default_device();
+            checkpoint::load_model(&root.path().join(dir), &device)
+                .unwrap()
+                .0
+                .flat_params()
+        };
+        assert_eq!(params(&s.model), want, "{dir}");
+    }
+    let e = start(
+        adr::ppo::InitConfig {
+            checkpoint: root.path().join("a/best"),
+            optimizer: adr::ppo::InitOptimizer::Carried,
+        },
+        None,
+    )
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(e.contains("optim.bpk"), "{e}");
+    let e = start(
+        adr::ppo::InitConfig {
+            checkpoint: root.path().join("a/latest"),
+            optimizer: adr::ppo::InitOptimizer::Fresh,
+        },
+        Some(vec![32]),
+    )
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(e.contains("--init") && e.contains("shape"), "{e}");
+}

@@ -1,0 +1,545 @@
+//! Learning from search: DAgger-style distillation of an expert planner into the policy.
+//!
+//! Each round collects `episodes` episodes on fresh training fields. At every state the expert
+//! (any planner of the registry: `rollout`, `beam:width=16,top_k=8`, `puct:policy=…`) labels
+//! the action it would take; the action actually played is the expert's with probability
+//! `beta^round` and the policy's own (masked argmax) otherwise, so from the second round on the
+//! dataset holds the states the policy itself reaches and the network learns to recover from its
+//! own mistakes (Ross et al., 2011). The labelled states are aggregated over rounds (up to
+//! `max_states`, oldest dropped first), and the network is trained for `epochs` passes of
+//! masked cross-entropy toward the expert's action, plus `vf_coef` × the squared error of its
+//! value head against the discounted return of the played trajectory. Episodes of a round are
+//! stepped in lockstep: one batched forward pass per step on this thread, the expert's labels
+//! and the environment steps in parallel on all cores.
+//!
+//! This module never names a concrete planner: the caller (the `adr-train` binary, through the
+//! registry) passes the expert as a [`PlannerFactory`].
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::env::AdrEnv;
+use crate::error::{Error, Result, write_atomic};
+use crate::planner::{Planner, PlannerFactory};
+use crate::ppo::checkpoint::{self, Meta};
+use crate::ppo::config::TrainConfig;
+use crate::ppo::dist::{argmax_row, masked_log_probs};
+use crate::ppo::model::ActorCritic;
+use crate::ppo::run_dir;
+use crate::ppo::train::evaluate_policy;
+use crate::ppo::update::{clip_global_norm, param_ids};
+
+/// The `[distill]` section of a training config: when present, `adr-train` distils the expert
+/// instead of running PPO.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DistillConfig {
+    /// The expert, as a planner spec of the registry (`adr-eval --planners` syntax).
+    pub expert: String,
+    /// DAgger rounds.
+    pub rounds: usize,
+    /// Episodes collected per round.
+    pub episodes: usize,
+    /// Passes over the aggregated dataset per round.
+    pub epochs: usize,
+    /// Minibatch size.
+    pub batch_size: usize,
+    /// Adam learning rate (constant).
+    pub learning_rate: f64,
+    /// Probability of playing the expert's action is `beta^round` (round 0: always the
+    /// expert's, behaviour cloning; 1.0: every round).
+    pub beta: f64,
+    /// Weight of the value loss (target: discounted return of the played trajectory).
+    pub vf_coef: f64,
+    /// Most labelled states kept (oldest dropped first).
+    pub max_states: usize,
+    /// Present every training row with its debris in a fresh random order (rows of the
+    /// observation, mask bits and the label permuted alike). The observation has no
+    /// index-dependent feature, so this is an exact symmetry, and it spares a flat MLP from
+    /// learning the same rule once per debris slot.
+    pub permute_debris: bool,
+}
+
+impl Default for DistillConfig {
+    fn default() -> Self {
+        DistillConfig {
+            expert: "rollout".into(),
+            rounds: 10,
+            episodes: 64,
+            epochs: 10,
+            batch_size: 256,
+            learning_rate: 1e-3,
+            beta: 0.5,
+            vf_coef: 0.5,
+            max_states: 200_000,
+            permute_debris: true,
+        }
+    }
+}
+
+impl DistillConfig {
+    /// Check every field.
+    ///
+    /// # Errors
+    /// [`Error::Config`] naming the first bad field (`distill.…`).
+    pub fn validate(&self) -> Result<()> {
+        let f = |n: &str| format!("distill.{n}");
+        if self.expert.trim().is_empty() {
+            return Err(Error::config(
+                f("expert"),
+                "name a planner, e.g. \"rollout\"",
+            ));
+        }
+        for (n, v) in [
+            ("rounds", self.rounds),
+            ("episodes", self.episodes),
+            ("epochs", self.epochs),
+            ("batch_size", self.batch_size),
+            ("max_states", self.max_states),
+        ] {
+            if v == 0 {
+                return Err(Error::config(f(n), "must be at least 1"));
+            }
+        }
+        if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
+            return Err(Error::config(f("learning_rate"), "must be positive"));
+        }
+        if !(0.0..=1.0).contains(&self.beta) {
+            return Err(Error::config(f("beta"), "must lie in [0, 1]"));
+        }
+        if !(self.vf_coef.is_finite() && self.vf_coef >= 0.0) {
+            return Err(Error::config(f("vf_coef"), "must be >= 0"));
+        }
+        Ok(())
+    }
+}
+
+/// Labelled states, flat and row-major.
+#[derive(Default)]
+struct Dataset {
+    obs: Vec<f32>,
+    masks: Vec<bool>,
+    labels: Vec<i64>,
+    returns: Vec<f32>,
+}
+
+impl Dataset {
+    fn len(&self) -> usize {
+        self.labels.len()
+    }
+
+    /// Drop the oldest rows beyond `max`.
+    fn keep_last(&mut self, max: usize, os: usize, na: usize) {
+        let n = self.len();
+        if n > max {
+            let cut = n - max;
+            self.obs.drain(..cut * os);
+            self.masks.drain(..cut * na);
+            self.labels.drain(..cut);
+            self.returns.drain(..cut);
+        }
+    }
+}
+
+/// One distillation round's figures (a row of `metrics.csv`).
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct RoundLog {
+    /// Round (1-based).
+    pub round: usize,
+    /// Labelled states collected so far.
+    pub step: u64,
+    /// Mean visits of the round's played episodes.
+    pub visits_mean: f64,
+    /// Fraction of the round's states where the policy's argmax equalled the expert's label
+    /// (before this round's training).
+    pub agreement: f64,
+    /// Mean cross-entropy of the last epoch.
+    pub ce_loss: f64,
+    /// Mean value loss of the last epoch.
+    pub value_loss: f64,
+    /// Held-out mean visits after the round.
+    pub eval_visits_mean: f64,
+}
+
+const COLUMNS: [&str; 7] = [
+    "step",
+    "distill/round",
+    "rollout/visits_mean",
+    "distill/agreement",
+    "distill/ce_loss",
+    "distill/value_loss",
+    "eval/visits_mean",
+];
+
+/// What a distillation did.
+pub struct DistillSummary {
+    /// Per round.
+    pub rounds: Vec<RoundLog>,
+    /// Best held-out mean visits.
+    pub best_eval: f64,
+    /// The final network.
+    pub model: ActorCritic,
+}
+
+/// Append the observation and mask of one state with debris `perm[j]` moved to slot `j` (the
+/// global features and the station's row stay).
+fn permute_row(obs: &[f32], mask: &[bool], perm: &[usize], o: &mut Vec<f32>, m: &mut Vec<bool>) {
+    use crate::env::{N_CHASER, N_GLOBAL, N_PER_OBJECT};
+    let n = perm.len();
+    let (head, per) = (N_GLOBAL + N_CHASER, N_PER_OBJECT);
+    debug_assert_eq!(obs.len(), crate::env::obs_size(n));
+    o.extend_from_slice(&obs[..head]);
+    for &p in perm {
+        o.extend_from_slice(&obs[head + per * p..head + per * (p + 1)]);
+    }
+    o.extend_from_slice(&obs[head + per * n..]);
+    m.extend(perm.iter().map(|&p| mask[p]));
+    m.push(mask[n]);
+}
+
+fn forward(model: &ActorCritic, obs: &[f32], rows: usize, device: &Device) -> Vec<f32> {
+    let os = obs.len() / rows;
+    let x = Tensor::<2>::from_data(TensorData::new(obs.to_vec(), [rows, os]), device);
+    model
+        .forward(x)
+        .0
+        .into_data()
+        .try_to_vec::<f32>()
+        .expect("f32 logits")
+}
+
+struct Episode {
+    env: AdrEnv,
+    expert: Box<dyn Planner>,
+    rng: ChaCha8Rng,
+    obs: Vec<f32>,
+    masks: Vec<bool>,
+    labels: Vec<i64>,
+    rewards: Vec<f32>,
+}
+
+/// Distil `expert` into the network of `cfg` (which must have a `[distill]` section), writing
+/// `config.toml`, `latest/` and `best/` (weights and metadata, as PPO does) and `metrics.csv`
+/// into `cfg.run_dir` under the run-directory lock. `overwrite` as for PPO. When `stop` is set
+/// (Ctrl-C, SIGTERM) the round in progress finishes, is written, and the call returns. A
+/// distillation cannot be resumed: a stopped one is started again with `overwrite`.
+///
+/// # Errors
+/// An invalid config, an expert that cannot act on the env, a busy or non-empty run
+/// directory, I/O.
+pub fn distill(
+    cfg: &TrainConfig,
+    expert: &dyn PlannerFactory,
+    overwrite: bool,
+    progress: bool,
+    stop: Option<&AtomicBool>,
+) -> Result<DistillSummary> {
+    cfg.validate()?;
+    let dc = cfg
+        .distill
+        .clone()
+        .ok_or_else(|| Error::config("distill", "the config has no [distill] section"))?;
+    dc.validate()?;
+    if cfg.init.is_some() {
+        return Err(Error::config(
+            "init",
+            "a distillation starts from a fresh network; [init] (--init) is for PPO",
+        ));
+    }
+    expert.check(&cfg.env)?;
+    let device = crate::ppo::device(cfg.backend)?;
+    let ad = device.clone().autodiff();
+    let run_dir: PathBuf = cfg.run_dir.clone();
+    let _lock = run_dir::RunLock::acquire(&run_dir)?;
+    run_dir::check_fresh(&run_dir, overwrite)?;
+    let text = toml::to_string_pretty(cfg).map_err(|e| Error::Other(e.to_string()))?;
+    write_atomic(&run_dir.join("config.toml"), text.as_bytes())?;
+    let csv_path = run_dir.join("metrics.csv");
+    let mut csv = format!("{}\n", COLUMNS.join(","));
+    write_atomic(&csv_path, csv.as_bytes())?;
+
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let mut model = ActorCritic::new(&cfg.policy, cfg.env.n_debris, &mut rng, &ad)?;
+    let mut optim = AdamConfig::new()
+        .with_epsilon(cfg.ppo.adam_eps as f32)
+        .init();
+    let ids = param_ids(&model);
+    let (os, na) = (cfg.env.obs_size(), cfg.env.n_debris + 1);
+    let gamma = cfg.ppo.gamma as f32;
+    let mut data = Dataset::default();
+    let mut logs = Vec::new();
+    let mut best = f64::NEG_INFINITY;
+    let bar = progress.then(|| {
+        let b = indicatif::ProgressBar::new(dc.rounds as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} round {pos}/{len} [{elapsed_precise} < {eta_precise}] {msg}",
+            )
+            .expect("template"),
+        );
+        b
+    });
+    for round in 0..dc.rounds {
+        // 1. collect: lockstep episodes, batched policy, parallel expert labels and steps
+        let p_expert = dc.beta.powi(round as i32);
+        let infer = model.valid();
+        let mut eps: Vec<Episode> = (0..dc.episodes)
+            .map(|k| {
+                // training fields: a seed stream of their own, disjoint from the test cases
+                // (1000 + k) and the held-out evaluation fields (2^40 + k)
+                let seed = (1u64 << 41)
+                    .wrapping_add(cfg.seed.wrapping_mul(1 << 24))
+                    .wrapping_add((round * dc.episodes + k) as u64);
+                let mut planner = expert.build();
+                planner.begin_episode(seed);
+                Ok(Episode {
+                    env: AdrEnv::new(cfg.env.clone(), seed)?,
+                    expert: planner,
+                    rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5eed),
+                    obs: Vec::new(),
+                    masks: Vec::new(),
+                    labels: Vec::new(),
+                    rewards: Vec::new(),
+                })
+            })
+            .collect::<Result<_>>()?;
+        let (mut agree, mut labelled) = (0usize, 0usize);
+        loop {
+            let live: Vec<usize> = (0..eps.len()).filter(|&i| !eps[i].env.is_done()).collect();
+            if live.is_empty() {
+                break;
+            }
+            let mut obs = vec![0.0f32; live.len() * os];
+            for (j, &i) in live.iter().enumerate() {
+                eps[i].env.write_observation(&mut obs[j * os..(j + 1) * os]);
+            }
+            let logits = forward(&infer, &obs, live.len(), &device);
+            let own: Vec<usize> = live
+                .iter()
+                .enumerate()
+                .map(|(j, &i)| argmax_row(&logits[j * na..(j + 1) * na], eps[i].env.action_masks()))
+                .collect();
+            let mut pos = vec![None; eps.len()];
+            for (j, &i) in live.iter().enumerate() {
+                pos[i] = Some(j);
+            }
+            let stats: Vec<(bool, bool)> = eps
+                .par_iter_mut()
+                .enumerate()
+                .filter_map(|(i, e)| pos[i].map(|j| (j, own[j], e)))
+                .map(|(j, own, e)| {
+                    let o = &obs[j * os..(j + 1) * os];
+                    let Some(label) = e.expert.act(&e.env) else {
+                        // no valid action: the env ends the episode on the next step
+                        e.env.step(own);
+                        return (false, false);
+                    };
+                    e.obs.extend_from_slice(o);
+                    e.masks.extend_from_slice(e.env.action_masks());
+                    e.labels.push(label as i64);
+                    let play = if e.rng.random::<f64>() < p_expert {
+                        label
+                    } else {
+                        own
+                    };
+                    let s = e.env.step(play);
+                    e.rewards.push(s.reward as f32);
+                    (true, own == label)
+                })
+                .collect();
+            for (l, a) in stats {
+                labelled += l as usize;
+                agree += a as usize;
+            }
+        }
+        let mut visits = 0.0;
+        for e in &eps {
+            visits += e.env.visited_count() as f64;
+            // discounted return from each labelled state of the played trajectory
+            let mut ret = vec![0.0f32; e.rewards.len()];
+            let mut acc = 0.0f32;
+            for t in (0..e.rewards.len()).rev() {
+                acc = e.rewards[t] + gamma * acc;
+                ret[t] = acc;
+            }
+            data.obs.extend_from_slice(&e.obs);
+            data.masks.extend_from_slice(&e.masks);
+            data.labels.extend_from_slice(&e.labels);
+            data.returns.extend_from_slice(&ret);
+        }
+        data.keep_last(dc.max_states, os, na);
+
+        // 2. train on the aggregated dataset
+        let n = data.len();
+        let mut idx: Vec<usize> = (0..n).collect();
+        let n_debris = cfg.env.n_debris;
+        let mut perm: Vec<usize> = (0..n_debris).collect();
+        let (mut ce_sum, mut vl_sum, mut batches) = (0.0f64, 0.0f64, 0usize);
+        for epoch in 0..dc.epochs {
+            idx.shuffle(&mut rng);
+            let last = epoch + 1 == dc.epochs;
+            for chunk in idx.chunks(dc.batch_size) {
+                let b = chunk.len();
+                let mut o = Vec::with_capacity(b * os);
+                let mut m = Vec::with_capacity(b * na);
+                let mut l = Vec::with_capacity(b);
+                let mut r = Vec::with_capacity(b);
+                for &i in chunk {
+                    let (obs, mask) = (
+                        &data.obs[i * os..(i + 1) * os],
+                        &data.masks[i * na..(i + 1) * na],
+                    );
+                    if dc.permute_debris {
+                        perm.shuffle(&mut rng);
+                        permute_row(obs, mask, &perm, &mut o, &mut m);
+                        let lab = data.labels[i] as usize;
+                        l.push(if lab < n_debris {
+                            perm.iter().position(|&p| p == lab).expect("a permutation") as i64
+                        } else {
+                            lab as i64
+                        });
+                    } else {
+                        o.extend_from_slice(obs);
+                        m.extend_from_slice(mask);
+                        l.push(data.labels[i]);
+                    }
+                    r.push(data.returns[i]);
+                }
+                let x = Tensor::<2>::from_data(TensorData::new(o, [b, os]), &ad);
+                let valid = Tensor::<2, Bool>::from_data(TensorData::new(m, [b, na]), &ad);
+                let labels = Tensor::<2, Int>::from_data(TensorData::new(l, [b, 1]), &ad);
+                let ret = Tensor::<1>::from_data(TensorData::new(r, [b]), &ad);
+                let (logits, values) = model.forward(x);
+                let lp = masked_log_probs(logits, valid)
+                    .gather(1, labels)
+                    .flatten::<1>(0, 1);
+                let ce = lp.mean().neg();
+                let vl = (values - ret).square().mean();
+                let total = ce.clone() + vl.clone().mul_scalar(dc.vf_coef as f32);
+                if last {
+                    let v: Vec<f32> =
+                        Tensor::cat(vec![ce.clone().detach(), vl.clone().detach()], 0)
+                            .into_data()
+                            .try_to_vec()
+                            .unwrap_or_else(|_| vec![f32::NAN; 2]);
+                    ce_sum += v[0] as f64;
+                    vl_sum += v[1] as f64;
+                    batches += 1;
+                }
+                let mut grads = GradientsParams::from_grads(total.backward(), &model);
+                clip_global_norm(&mut grads, &ids, cfg.ppo.max_grad_norm);
+                model = optim.step(dc.learning_rate, model, grads);
+            }
+        }
+        if model.first_non_finite().is_some() {
+            return Err(Error::NonFinite {
+                step: round as u64,
+                message: "a network parameter is NaN or infinite".into(),
+            });
+        }
+
+        // 3. evaluate, log, checkpoint
+        let valid_model = model.valid();
+        let ev = evaluate_policy(
+            &valid_model,
+            cfg,
+            &cfg.eval_scenarios,
+            cfg.eval_episodes,
+            &device,
+        );
+        let log = RoundLog {
+            round: round + 1,
+            step: logs.last().map_or(0, |l: &RoundLog| l.step) + labelled as u64,
+            visits_mean: visits / eps.len() as f64,
+            agreement: agree as f64 / labelled.max(1) as f64,
+            ce_loss: ce_sum / batches.max(1) as f64,
+            value_loss: vl_sum / batches.max(1) as f64,
+            eval_visits_mean: ev,
+        };
+        csv.push_str(&format!(
+            "{},{},{},{},{},{},{}\n",
+            log.step,
+            log.round,
+            log.visits_mean,
+            log.agreement,
+            log.ce_loss,
+            log.value_loss,
+            log.eval_visits_mean
+        ));
+        write_atomic(&csv_path, csv.as_bytes())?;
+        let meta = Meta::new(cfg.env.clone(), cfg.policy.clone(), log.step, Some(ev));
+        checkpoint::write_dir(&run_dir.join("latest"), |d| {
+            checkpoint::save_model(d, &valid_model, &meta)
+        })?;
+        if ev > best {
+            best = ev;
+            checkpoint::write_dir(&run_dir.join("best"), |d| {
+                checkpoint::save_model(d, &valid_model, &meta)
+            })?;
+        }
+        if let Some(b) = &bar {
+            b.inc(1);
+            b.set_message(format!(
+                "states {} agreement {:.2} eval {:.2}",
+                n, log.agreement, ev
+            ));
+        }
+        logs.push(log);
+        if stop.is_some_and(|s| s.load(Ordering::SeqCst)) {
+            break;
+        }
+    }
+    if let Some(b) = &bar {
+        b.finish();
+    }
+    Ok(DistillSummary {
+        rounds: logs,
+        best_eval: best,
+        model: model.valid(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::{AdrEnv, EnvConfig};
+
+    /// A permuted state is the state of the permuted field: stepping debris `perm[j]` in the
+    /// original equals what row `j` of the permuted observation shows (same row, same mask bit).
+    #[test]
+    fn permuted_rows_follow_their_debris() {
+        let cfg = EnvConfig {
+            n_debris: 6,
+            ..Default::default()
+        };
+        let mut env = AdrEnv::new(cfg.clone(), 3).unwrap();
+        let a = (0..6).find(|&k| env.action_masks()[k]).unwrap();
+        env.step(a);
+        let obs = env.observation();
+        let mask = env.action_masks().to_vec();
+        let perm = vec![4, 2, 0, 5, 1, 3];
+        let (mut o, mut m) = (Vec::new(), Vec::new());
+        permute_row(&obs, &mask, &perm, &mut o, &mut m);
+        assert_eq!(o.len(), obs.len());
+        let head = crate::env::N_GLOBAL + crate::env::N_CHASER;
+        assert_eq!(&o[..head], &obs[..head]);
+        for (j, &p) in perm.iter().enumerate() {
+            assert_eq!(
+                &o[head + 12 * j..head + 12 * (j + 1)],
+                &obs[head + 12 * p..head + 12 * (p + 1)]
+            );
+            assert_eq!(m[j], mask[p]);
+        }
+        assert_eq!(&o[head + 72..], &obs[head + 72..]);
+        assert_eq!(m[6], mask[6]);
+    }
+}
