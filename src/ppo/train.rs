@@ -85,22 +85,37 @@ pub struct IterationLog {
     pub fps: f64,
 }
 
-const LOG_COLUMNS: [&str; 14] = [
-    "step",
-    "rollout/ep_rew_mean",
-    "rollout/ep_len_mean",
-    "rollout/visits_mean",
-    "eval/visits_mean",
-    "train/approx_kl",
-    "train/clip_fraction",
-    "train/entropy_loss",
-    "train/policy_gradient_loss",
-    "train/value_loss",
-    "train/explained_variance",
-    "train/learning_rate",
-    "train/loss",
-    "time/fps",
-];
+impl IterationLog {
+    /// Every logged metric with its name, in `metrics.csv`'s column order: the one table the
+    /// CSV header, the CSV rows and the TensorBoard scalars are all written from. NaN means
+    /// "not measured this iteration" (an empty CSV cell, no TensorBoard point).
+    pub fn fields(&self) -> [(&'static str, f64); 14] {
+        [
+            ("step", self.step as f64),
+            ("rollout/ep_rew_mean", self.ep_rew_mean),
+            ("rollout/ep_len_mean", self.ep_len_mean),
+            ("rollout/visits_mean", self.visits_mean),
+            (
+                "eval/visits_mean",
+                self.eval_visits_mean.unwrap_or(f64::NAN),
+            ),
+            ("train/approx_kl", self.approx_kl),
+            ("train/clip_fraction", self.clip_fraction),
+            ("train/entropy_loss", self.entropy_loss),
+            ("train/policy_gradient_loss", self.policy_gradient_loss),
+            ("train/value_loss", self.value_loss),
+            ("train/explained_variance", self.explained_variance),
+            ("train/learning_rate", self.learning_rate),
+            ("train/loss", self.loss),
+            ("time/fps", self.fps),
+        ]
+    }
+
+    /// The column names of [`Self::fields`].
+    pub fn columns() -> [&'static str; 14] {
+        IterationLog::default().fields().map(|(name, _)| name)
+    }
+}
 
 /// Options of a training call beside the config.
 #[derive(Clone, Debug, Default)]
@@ -356,7 +371,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
         })?;
         rng = state.rng.restore()?;
         venv.restore(&state.venv)?;
-        run_dir::repair_for_resume(&run_dir, state.global_step, &LOG_COLUMNS)?;
+        run_dir::repair_for_resume(&run_dir, state.global_step, &IterationLog::columns())?;
         if run_cfg.total_steps != cfg.total_steps {
             let text = toml::to_string_pretty(cfg).map_err(|e| Error::Other(e.to_string()))?;
             write_atomic(&run_dir.join("config.toml"), text.as_bytes())?;
@@ -405,7 +420,10 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
         (!opts.dry).then(|| tensorboard_rs::summary_writer::SummaryWriter::new(run_dir.join("tb")));
     let csv_path = run_dir.join("metrics.csv");
     if !opts.dry && !csv_path.exists() {
-        write_atomic(&csv_path, format!("{}\n", LOG_COLUMNS.join(",")).as_bytes())?;
+        write_atomic(
+            &csv_path,
+            format!("{}\n", IterationLog::columns().join(",")).as_bytes(),
+        )?;
     }
     let bar = if opts.progress {
         let b = indicatif::ProgressBar::new(cfg.total_steps);
@@ -639,55 +657,24 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
         }
         if let Some(w) = tb.as_mut() {
             let s = state.global_step as usize;
-            let scal = [
-                ("rollout/ep_rew_mean", last.ep_rew_mean),
-                ("rollout/ep_len_mean", last.ep_len_mean),
-                ("rollout/visits_mean", last.visits_mean),
-                ("train/approx_kl", last.approx_kl),
-                ("train/clip_fraction", last.clip_fraction),
-                ("train/entropy_loss", last.entropy_loss),
-                ("train/policy_gradient_loss", last.policy_gradient_loss),
-                ("train/value_loss", last.value_loss),
-                ("train/explained_variance", last.explained_variance),
-                ("train/learning_rate", last.learning_rate),
-                ("train/loss", last.loss),
-                ("time/fps", last.fps),
-            ];
-            for (tag, v) in scal {
+            let fields = last.fields();
+            for (tag, v) in &fields[1..] {
                 if v.is_finite() {
-                    w.add_scalar(tag, v as f32, s);
+                    w.add_scalar(tag, *v as f32, s);
                 }
-            }
-            if let Some(v) = last.eval_visits_mean {
-                w.add_scalar("eval/visits_mean", v as f32, s);
             }
             w.flush();
-            let row = [
-                last.step as f64,
-                last.ep_rew_mean,
-                last.ep_len_mean,
-                last.visits_mean,
-                last.eval_visits_mean.unwrap_or(f64::NAN),
-                last.approx_kl,
-                last.clip_fraction,
-                last.entropy_loss,
-                last.policy_gradient_loss,
-                last.value_loss,
-                last.explained_variance,
-                last.learning_rate,
-                last.loss,
-                last.fps,
-            ]
-            .iter()
-            .map(|v| {
-                if v.is_nan() {
-                    String::new()
-                } else {
-                    v.to_string()
-                }
-            })
-            .collect::<Vec<_>>()
-            .join(",");
+            let row = fields
+                .iter()
+                .map(|(_, v)| {
+                    if v.is_nan() {
+                        String::new()
+                    } else {
+                        v.to_string()
+                    }
+                })
+                .collect::<Vec<_>>()
+                .join(",");
             use std::io::Write;
             let mut f = std::fs::OpenOptions::new()
                 .append(true)
