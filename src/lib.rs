@@ -37,3 +37,14 @@ pub mod ppo;
 pub mod search;
 
 pub use error::{Error, Result};
+
+/// Where a shipped file or directory (`configs/…`, `checkpoints/…`, given relative to the
+/// repository root) is looked for, in order: relative to the working directory, then in the
+/// source tree this crate was built from, so the binaries find them from any directory on the
+/// machine that built them.
+pub fn shipped_locations(rel: &std::path::Path) -> [std::path::PathBuf; 2] {
+    [
+        rel.to_path_buf(),
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(rel),
+    ]
+}

@@ -127,31 +127,28 @@ struct RunArgs {
     no_plots: bool,
 }
 
-/// The shipped checkpoints `names`, looked up in `./checkpoints` and then in the source tree this
-/// binary was built from, so the study's default comparison runs from any directory on the
-/// machine that built it.
+/// The shipped checkpoints `names`, looked up in [`adr::shipped_locations`] (`./checkpoints`,
+/// then the source tree this binary was built from), so the study's default comparison runs
+/// from any directory on the machine that built it.
 ///
 /// # Errors
 /// When a checkpoint is in neither place, naming both.
 fn shipped_checkpoints(names: &[&str]) -> Result<Vec<PathBuf>> {
-    let roots = [
-        PathBuf::from("checkpoints"),
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("checkpoints"),
-    ];
     names
         .iter()
         .map(|n| {
-            roots
+            let places = adr::shipped_locations(&Path::new("checkpoints").join(n));
+            places
                 .iter()
-                .map(|r| r.join(n))
                 .find(|p| p.join("meta.json").is_file())
+                .cloned()
                 .ok_or_else(|| {
                     anyhow::anyhow!(
                         "the study's default comparison needs the shipped checkpoint `{n}`, \
                          found neither in {} nor in {}; run from the repository root, or name \
                          the planners and checkpoints to compare",
-                        roots[0].join(n).display(),
-                        roots[1].join(n).display()
+                        places[0].display(),
+                        places[1].display()
                     )
                 })
         })

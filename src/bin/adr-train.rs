@@ -71,21 +71,16 @@ struct Cli {
     upgrade_checkpoint: Vec<PathBuf>,
 }
 
-/// A config path as given, else a bare name looked up in `./configs` and then in the `configs/`
-/// of the source tree this binary was built from.
+/// A config path as given, else a bare name looked up in `configs/` by
+/// [`adr::shipped_locations`] (`./configs`, then the source tree this binary was built from).
 fn find_config(p: &Path) -> PathBuf {
     if p.exists() || p.components().count() > 1 {
         return p.to_path_buf();
     }
-    [
-        Path::new("configs").join(p),
-        Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("configs")
-            .join(p),
-    ]
-    .into_iter()
-    .find(|c| c.exists())
-    .unwrap_or_else(|| p.to_path_buf())
+    adr::shipped_locations(&Path::new("configs").join(p))
+        .into_iter()
+        .find(|c| c.exists())
+        .unwrap_or_else(|| p.to_path_buf())
 }
 
 /// `iters` whole training iterations (rollout + update) of `cfg`, writing no files.
@@ -175,10 +170,12 @@ fn run(cli: Cli) -> Result<()> {
         // the shipped randomized config, so its settings are written once
         let path = find_config(Path::new("randomized.toml"));
         let text = std::fs::read_to_string(&path).with_context(|| {
+            let [here, built] = adr::shipped_locations(Path::new("configs/randomized.toml"));
             format!(
                 "--randomize without --config trains configs/randomized.toml, found neither \
-                 in ./configs nor in {}/configs (give --config)",
-                env!("CARGO_MANIFEST_DIR")
+                 in {} nor in {} (give --config)",
+                here.display(),
+                built.display()
             )
         })?;
         (TrainConfig::from_toml(&text, &path)?, false)

@@ -351,23 +351,25 @@ pub fn check_shards(dirs: &[(PathBuf, Option<RunRecord>)]) -> Result<Option<RunR
     }
     let (d0, r0) = recs[0];
     for &(d, r) in &recs[1..] {
-        let differs: Option<(&str, String, String)> = if r.version != r0.version {
-            Some(("version", r0.version.clone(), r.version.clone()))
-        } else if r.planners != r0.planners {
-            Some(("planners", r0.planners.join(","), r.planners.join(",")))
-        } else if r.scenarios != r0.scenarios {
-            Some(("scenarios", r0.scenarios.join(","), r.scenarios.join(",")))
-        } else if r.seed != r0.seed {
-            Some(("seed", r0.seed.to_string(), r.seed.to_string()))
-        } else if r.cases != r0.cases {
-            Some(("cases", r0.cases.to_string(), r.cases.to_string()))
-        } else if r.debris != r0.debris {
-            Some(("debris", r0.debris.to_string(), r.debris.to_string()))
-        } else if r.fields != r0.fields {
-            Some(("fields", r0.fields.clone(), r.fields.clone()))
-        } else {
-            None
-        };
+        let differs = [
+            ("version", r0.version.clone(), r.version.clone()),
+            (
+                "planners",
+                format!("{:?}", r0.planners),
+                format!("{:?}", r.planners),
+            ),
+            (
+                "scenarios",
+                format!("{:?}", r0.scenarios),
+                format!("{:?}", r.scenarios),
+            ),
+            ("seed", r0.seed.to_string(), r.seed.to_string()),
+            ("cases", r0.cases.to_string(), r.cases.to_string()),
+            ("debris", r0.debris.to_string(), r.debris.to_string()),
+            ("fields", r0.fields.clone(), r.fields.clone()),
+        ]
+        .into_iter()
+        .find(|(_, a, b)| a != b);
         if let Some((f, a, b)) = differs {
             return err(format!(
                 "shards disagree on {f}: {} has {a}, {} has {b}",

@@ -56,45 +56,31 @@ impl Architecture {
         }
     }
 
-    /// The first difference from `other` (the recorded one), as `field: recorded vs rebuilt`.
+    /// The first difference from `recorded`, as `field: recorded vs rebuilt`.
     fn difference(&self, recorded: &Architecture) -> Option<String> {
-        let d = |f: &str, a: String, b: String| Some(format!("{f}: {a} recorded, {b} rebuilt"));
-        if self.kind != recorded.kind {
-            return d(
-                "kind",
-                format!("{:?}", recorded.kind),
-                format!("{:?}", self.kind),
-            );
-        }
-        if self.activation != recorded.activation {
-            return d(
+        let dbg = |v: &dyn std::fmt::Debug| format!("{v:?}");
+        [
+            ("kind", dbg(&recorded.kind), dbg(&self.kind)),
+            (
                 "activation",
-                format!("{:?}", recorded.activation),
-                format!("{:?}", self.activation),
-            );
-        }
-        if self.object_activation != recorded.object_activation {
-            return d(
+                dbg(&recorded.activation),
+                dbg(&self.activation),
+            ),
+            (
                 "object_activation",
-                format!("{:?}", recorded.object_activation),
-                format!("{:?}", self.object_activation),
-            );
-        }
-        if self.shapes != recorded.shapes {
-            return d(
-                "shapes",
-                format!("{:?}", recorded.shapes),
-                format!("{:?}", self.shapes),
-            );
-        }
-        if self.parameters != recorded.parameters {
-            return d(
+                dbg(&recorded.object_activation),
+                dbg(&self.object_activation),
+            ),
+            ("shapes", dbg(&recorded.shapes), dbg(&self.shapes)),
+            (
                 "parameters",
-                recorded.parameters.to_string(),
-                self.parameters.to_string(),
-            );
-        }
-        None
+                dbg(&recorded.parameters),
+                dbg(&self.parameters),
+            ),
+        ]
+        .into_iter()
+        .find(|(_, a, b)| a != b)
+        .map(|(f, a, b)| format!("{f}: {a} recorded, {b} rebuilt"))
     }
 }
 
@@ -215,15 +201,19 @@ pub fn resolve(path: &Path) -> Result<PathBuf> {
     ))
 }
 
+/// `meta.json` at `p` as it is, of whatever format.
+fn parse_meta(p: &Path) -> Result<Meta> {
+    let text = std::fs::read_to_string(p).map_err(|e| ck_err(p, e.to_string()))?;
+    serde_json::from_str(&text).map_err(|e| ck_err(p, format!("corrupt metadata: {e}")))
+}
+
 /// Read `meta.json` of checkpoint directory `dir`.
 ///
 /// # Errors
 /// [`Error::Checkpoint`] if missing, unparsable, or of another format.
 pub fn read_meta(dir: &Path) -> Result<Meta> {
     let p = dir.join("meta.json");
-    let text = std::fs::read_to_string(&p).map_err(|e| ck_err(&p, e.to_string()))?;
-    let m: Meta =
-        serde_json::from_str(&text).map_err(|e| ck_err(&p, format!("corrupt metadata: {e}")))?;
+    let m = parse_meta(&p)?;
     if m.format == OLD_FORMAT {
         return Err(ck_err(
             &p,
@@ -246,14 +236,33 @@ pub fn read_meta(dir: &Path) -> Result<Meta> {
     Ok(m)
 }
 
-/// The weights of `dir` into the network `meta.policy` builds, refusing non-finite values.
-fn load_weights(dir: &Path, meta: &Meta, device: &Device) -> Result<ActorCritic> {
-    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
-    let model = ActorCritic::new(&meta.policy, meta.env.n_debris, &mut rng, device)?;
+/// The weights of `dir` into the network `meta.policy` builds, refusing non-finite values and,
+/// with `verify_hash`, a `model.bpk` whose SHA-256 is not `meta.model_sha256`.
+fn load_weights(
+    dir: &Path,
+    meta: &Meta,
+    device: &Device,
+    verify_hash: bool,
+) -> Result<ActorCritic> {
     let p = dir.join("model.bpk");
     if !p.is_file() {
         return Err(ck_err(&p, "missing weights"));
     }
+    if verify_hash {
+        let hash = sha256_file(&p)?;
+        if hash != meta.model_sha256 {
+            return Err(ck_err(
+                &p,
+                format!(
+                    "SHA-256 {hash} differs from {:?} recorded in meta.json: the weights were \
+                     changed or belong to another checkpoint",
+                    meta.model_sha256
+                ),
+            ));
+        }
+    }
+    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
+    let model = ActorCritic::new(&meta.policy, meta.env.n_debris, &mut rng, device)?;
     let model = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| model.try_load_file(&p)))
         .map_err(|_| ck_err(&p, "corrupt weights (loader panicked)"))?
         .map_err(|e| ck_err(&p, format!("cannot load weights: {e}")))?;
@@ -276,25 +285,10 @@ fn load_weights(dir: &Path, meta: &Meta, device: &Device) -> Result<ActorCritic>
 pub fn load_model(dir: &Path, device: &Device) -> Result<(ActorCritic, Meta)> {
     let meta = read_meta(dir)?;
     let mp = dir.join("meta.json");
-    let p = dir.join("model.bpk");
-    if !p.is_file() {
-        return Err(ck_err(&p, "missing weights"));
-    }
-    let hash = sha256_file(&p)?;
-    if hash != meta.model_sha256 {
-        return Err(ck_err(
-            &p,
-            format!(
-                "SHA-256 {hash} differs from {:?} recorded in meta.json: the weights were \
-                 changed or belong to another checkpoint",
-                meta.model_sha256
-            ),
-        ));
-    }
     let Some(recorded) = &meta.architecture else {
         return Err(ck_err(&mp, "no `architecture` recorded"));
     };
-    let model = load_weights(dir, &meta, device)?;
+    let model = load_weights(dir, &meta, device, true)?;
     if let Some(d) = Architecture::of(&model, &meta.policy).difference(recorded) {
         return Err(ck_err(
             &mp,
@@ -315,9 +309,7 @@ pub fn load_model(dir: &Path, device: &Device) -> Result<(ActorCritic, Meta)> {
 /// [`Error::Checkpoint`] when it does not load or holds non-finite weights (nothing is written).
 pub fn upgrade(dir: &Path, device: &Device) -> Result<Meta> {
     let p = dir.join("meta.json");
-    let text = std::fs::read_to_string(&p).map_err(|e| ck_err(&p, e.to_string()))?;
-    let mut m: Meta =
-        serde_json::from_str(&text).map_err(|e| ck_err(&p, format!("corrupt metadata: {e}")))?;
+    let mut m = parse_meta(&p)?;
     if m.format == FORMAT {
         return load_model(dir, device).map(|(_, m)| m);
     }
@@ -325,7 +317,7 @@ pub fn upgrade(dir: &Path, device: &Device) -> Result<Meta> {
         return Err(ck_err(&p, format!("unknown format {:?}", m.format)));
     }
     m.format = FORMAT.into();
-    let model = load_weights(dir, &m, device)?;
+    let model = load_weights(dir, &m, device, false)?;
     m.model_sha256 = sha256_file(&dir.join("model.bpk"))?;
     m.architecture = Some(Architecture::of(&model, &m.policy));
     let text = serde_json::to_string_pretty(&m).map_err(|e| Error::Other(e.to_string()))?;

@@ -20,7 +20,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams};
-use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
+use burn::tensor::{Bool, Int, Tensor, TensorData};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -35,7 +35,7 @@ use crate::ppo::config::TrainConfig;
 use crate::ppo::dist::{argmax_row, masked_log_probs};
 use crate::ppo::model::ActorCritic;
 use crate::ppo::run_dir;
-use crate::ppo::train::evaluate_policy;
+use crate::ppo::train::{csv_row, evaluate_policy, forward_cpu, write_run_config};
 use crate::ppo::update::{clip_global_norm, param_ids};
 
 /// The `[distill]` section of a training config: when present, `adr-train` distils the expert
@@ -170,15 +170,21 @@ pub struct RoundLog {
     pub eval_visits_mean: f64,
 }
 
-const COLUMNS: [&str; 7] = [
-    "step",
-    "distill/round",
-    "rollout/visits_mean",
-    "distill/agreement",
-    "distill/ce_loss",
-    "distill/value_loss",
-    "eval/visits_mean",
-];
+impl RoundLog {
+    /// Every logged figure with its `metrics.csv` column name, in column order (step, and the
+    /// rollout and eval columns, named as PPO's so `adr-eval curves` reads both).
+    pub fn fields(&self) -> [(&'static str, f64); 7] {
+        [
+            ("step", self.step as f64),
+            ("distill/round", self.round as f64),
+            ("rollout/visits_mean", self.visits_mean),
+            ("distill/agreement", self.agreement),
+            ("distill/ce_loss", self.ce_loss),
+            ("distill/value_loss", self.value_loss),
+            ("eval/visits_mean", self.eval_visits_mean),
+        ]
+    }
+}
 
 /// What a distillation did.
 pub struct DistillSummary {
@@ -204,17 +210,6 @@ fn permute_row(obs: &[f32], mask: &[bool], perm: &[usize], o: &mut Vec<f32>, m: 
     o.extend_from_slice(&obs[head + per * n..]);
     m.extend(perm.iter().map(|&p| mask[p]));
     m.push(mask[n]);
-}
-
-fn forward(model: &ActorCritic, obs: &[f32], rows: usize, device: &Device) -> Vec<f32> {
-    let os = obs.len() / rows;
-    let x = Tensor::<2>::from_data(TensorData::new(obs.to_vec(), [rows, os]), device);
-    model
-        .forward(x)
-        .0
-        .into_data()
-        .try_to_vec::<f32>()
-        .expect("f32 logits")
 }
 
 struct Episode {
@@ -261,10 +256,10 @@ pub fn distill(
     let run_dir: PathBuf = cfg.run_dir.clone();
     let _lock = run_dir::RunLock::acquire(&run_dir)?;
     run_dir::check_fresh(&run_dir, overwrite)?;
-    let text = toml::to_string_pretty(cfg).map_err(|e| Error::Other(e.to_string()))?;
-    write_atomic(&run_dir.join("config.toml"), text.as_bytes())?;
+    write_run_config(cfg)?;
     let csv_path = run_dir.join("metrics.csv");
-    let mut csv = format!("{}\n", COLUMNS.join(","));
+    let columns = RoundLog::default().fields().map(|(name, _)| name);
+    let mut csv = format!("{}\n", columns.join(","));
     write_atomic(&csv_path, csv.as_bytes())?;
 
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
@@ -322,7 +317,7 @@ pub fn distill(
             for (j, &i) in live.iter().enumerate() {
                 eps[i].env.write_observation(&mut obs[j * os..(j + 1) * os]);
             }
-            let logits = forward(&infer, &obs, live.len(), &device);
+            let (logits, _) = forward_cpu(&infer, &obs, live.len(), &device);
             let own: Vec<usize> = live
                 .iter()
                 .enumerate()
@@ -465,16 +460,8 @@ pub fn distill(
             value_loss: vl_sum / batches.max(1) as f64,
             eval_visits_mean: ev,
         };
-        csv.push_str(&format!(
-            "{},{},{},{},{},{},{}\n",
-            log.step,
-            log.round,
-            log.visits_mean,
-            log.agreement,
-            log.ce_loss,
-            log.value_loss,
-            log.eval_visits_mean
-        ));
+        csv.push_str(&csv_row(&log.fields()));
+        csv.push('\n');
         write_atomic(&csv_path, csv.as_bytes())?;
         let meta = Meta::new(cfg.env.clone(), cfg.policy.clone(), log.step, Some(ev));
         checkpoint::write_dir(&run_dir.join("latest"), |d| {

@@ -117,19 +117,21 @@ pub fn check_fresh(dir: &Path, overwrite: bool) -> Result<()> {
             if found.len() > 6 { ", …" } else { "" }
         )));
     }
-    for p in found {
-        let r = if p.is_dir() {
-            std::fs::remove_dir_all(&p)
-        } else {
-            std::fs::remove_file(&p)
-        };
-        r.map_err(|e| Error::io(&p, e))?;
-    }
-    Ok(())
+    found.iter().try_for_each(|p| remove_entry(p))
 }
 
-/// Dotted paths of the settings that differ between two configs, each with both values.
-fn differences(run: &toml::Value, given: &toml::Value, at: &str, out: &mut Vec<String>) {
+/// Delete a file or a whole directory.
+fn remove_entry(p: &Path) -> Result<()> {
+    let r = if p.is_dir() {
+        std::fs::remove_dir_all(p)
+    } else {
+        std::fs::remove_file(p)
+    };
+    r.map_err(|e| Error::io(p, e))
+}
+
+/// The settings that differ between two configs: (dotted path, description with both values).
+fn differences(run: &toml::Value, given: &toml::Value, at: &str, out: &mut Vec<(String, String)>) {
     match (run, given) {
         (toml::Value::Table(a), toml::Value::Table(b)) => {
             let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
@@ -143,15 +145,21 @@ fn differences(run: &toml::Value, given: &toml::Value, at: &str, out: &mut Vec<S
                 };
                 match (a.get(k), b.get(k)) {
                     (Some(x), Some(y)) => differences(x, y, &path, out),
-                    (x, y) => out.push(format!(
-                        "`{path}` ({} in the run, {} given)",
-                        x.map_or("unset".into(), |v| v.to_string()),
-                        y.map_or("unset".into(), |v| v.to_string())
-                    )),
+                    (x, y) => {
+                        let text = format!(
+                            "`{path}` ({} in the run, {} given)",
+                            x.map_or("unset".into(), |v| v.to_string()),
+                            y.map_or("unset".into(), |v| v.to_string())
+                        );
+                        out.push((path, text));
+                    }
                 }
             }
         }
-        (a, b) if a != b => out.push(format!("`{at}` ({a} in the run, {b} given)")),
+        (a, b) if a != b => out.push((
+            at.to_string(),
+            format!("`{at}` ({a} in the run, {b} given)"),
+        )),
         _ => {}
     }
 }
@@ -173,17 +181,17 @@ pub fn check_resume(run: &TrainConfig, given: &TrainConfig) -> Result<()> {
     };
     let mut diffs = Vec::new();
     differences(&as_value(run)?, &as_value(given)?, "", &mut diffs);
-    if diffs.is_empty() {
+    let Some((field, _)) = diffs.first() else {
         return Ok(());
-    }
-    let field = diffs[0].split('`').nth(1).unwrap_or("config").to_string();
+    };
+    let texts: Vec<&str> = diffs.iter().map(|(_, t)| t.as_str()).collect();
     Err(Error::config(
-        field,
+        field.clone(),
         format!(
             "a resumed run can change only {}; it differs in {}. Nothing in the run directory \
              was changed",
             RESUMABLE.join(" and "),
-            diffs.join(", ")
+            texts.join(", ")
         ),
     ))
 }
@@ -200,12 +208,7 @@ pub fn repair_for_resume(dir: &Path, step: u64, log_columns: &[&str]) -> Result<
         let name = p.file_name().map(|s| s.to_string_lossy().into_owned());
         let name = name.unwrap_or_default();
         if name.starts_with('.') && (name.contains(".tmp") || name.contains(".old-")) {
-            let r = if p.is_dir() {
-                std::fs::remove_dir_all(&p)
-            } else {
-                std::fs::remove_file(&p)
-            };
-            r.map_err(|e| Error::io(&p, e))?;
+            remove_entry(&p)?;
         }
     }
     let csv = dir.join("metrics.csv");

@@ -117,6 +117,22 @@ impl IterationLog {
     }
 }
 
+/// One `metrics.csv` row of `fields`' values, comma-separated; NaN (not measured) is an empty
+/// cell.
+pub(crate) fn csv_row(fields: &[(&str, f64)]) -> String {
+    fields
+        .iter()
+        .map(|(_, v)| {
+            if v.is_nan() {
+                String::new()
+            } else {
+                v.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
 /// Options of a training call beside the config.
 #[derive(Clone, Debug, Default)]
 pub struct TrainOptions {
@@ -185,7 +201,8 @@ impl Buffer {
     }
 }
 
-fn forward_cpu(
+/// One forward pass of the non-autodiff `model` on `rows` observations: (logits, values).
+pub(crate) fn forward_cpu(
     model: &ActorCritic,
     obs: &[f32],
     rows: usize,
@@ -291,6 +308,26 @@ pub fn read_run_config(run_dir: &Path) -> Result<TrainConfig> {
     TrainConfig::from_toml(&text, &p)
 }
 
+/// Write `cfg` as the resolved config of its run directory (`config.toml`, atomically).
+///
+/// # Errors
+/// I/O errors naming the file.
+pub fn write_run_config(cfg: &TrainConfig) -> Result<()> {
+    let text = toml::to_string_pretty(cfg).map_err(|e| Error::Other(e.to_string()))?;
+    write_atomic(&cfg.run_dir.join("config.toml"), text.as_bytes())
+}
+
+/// The Adam state saved at `path` into `optim`.
+fn load_optim(
+    optim: burn::optim::ModuleOptimizer,
+    path: &Path,
+) -> Result<burn::optim::ModuleOptimizer> {
+    optim.load(path).map_err(|e| Error::Checkpoint {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })
+}
+
 /// Train (or resume) the run of `cfg`.
 ///
 /// # Errors
@@ -358,11 +395,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
             });
         }
         model = m;
-        let op = dir.join("optim.bpk");
-        optim = optim.load(&op).map_err(|e| Error::Checkpoint {
-            path: op.clone(),
-            message: e.to_string(),
-        })?;
+        optim = load_optim(optim, &dir.join("optim.bpk"))?;
         let sp = dir.join("state.json");
         let text = std::fs::read_to_string(&sp).map_err(|e| Error::io(&sp, e))?;
         state = serde_json::from_str(&text).map_err(|e| Error::Checkpoint {
@@ -373,8 +406,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
         venv.restore(&state.venv)?;
         run_dir::repair_for_resume(&run_dir, state.global_step, &IterationLog::columns())?;
         if run_cfg.total_steps != cfg.total_steps {
-            let text = toml::to_string_pretty(cfg).map_err(|e| Error::Other(e.to_string()))?;
-            write_atomic(&run_dir.join("config.toml"), text.as_bytes())?;
+            write_run_config(cfg)?;
         }
     } else if let Some(init) = &cfg.init {
         // warm start: the weights (and optionally the Adam state) of a compatible checkpoint
@@ -401,16 +433,12 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
                         .into(),
                 });
             }
-            optim = optim.load(&op).map_err(|e| Error::Checkpoint {
-                path: op.clone(),
-                message: e.to_string(),
-            })?;
+            optim = load_optim(optim, &op)?;
         }
     }
     if !opts.resume && !opts.dry {
         run_dir::check_fresh(&run_dir, opts.overwrite)?;
-        let text = toml::to_string_pretty(cfg).map_err(|e| Error::Other(e.to_string()))?;
-        write_atomic(&run_dir.join("config.toml"), text.as_bytes())?;
+        write_run_config(cfg)?;
     }
     let ids = param_ids(&model);
     let mut ep_r: VecDeque<f64> = state.ep_rewards.iter().copied().collect();
@@ -664,17 +692,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
                 }
             }
             w.flush();
-            let row = fields
-                .iter()
-                .map(|(_, v)| {
-                    if v.is_nan() {
-                        String::new()
-                    } else {
-                        v.to_string()
-                    }
-                })
-                .collect::<Vec<_>>()
-                .join(",");
+            let row = csv_row(&fields);
             use std::io::Write;
             let mut f = std::fs::OpenOptions::new()
                 .append(true)

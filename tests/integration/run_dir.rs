@@ -90,6 +90,18 @@ fn output_of(cmd: &mut Command) -> std::process::Output {
     child.wait_with_output().unwrap()
 }
 
+/// A fresh `adr-train --config cfg --quiet` in the background, stdout discarded.
+fn spawn_training(cfg: &Path, stderr: Stdio) -> std::process::Child {
+    train_bin()
+        .arg("--config")
+        .arg(cfg)
+        .arg("--quiet")
+        .stdout(Stdio::null())
+        .stderr(stderr)
+        .spawn()
+        .unwrap()
+}
+
 fn stderr_of(o: &std::process::Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
@@ -229,14 +241,7 @@ fn sigkill_at_random_points_then_resume_equals_an_uninterrupted_run() {
         // kill once the run has logged `after` iterations, `delay` later
         let after = rng.random_range(0..iters as usize - 2);
         let delay = Duration::from_micros(rng.random_range(0..20_000));
-        let mut child = train_bin()
-            .arg("--config")
-            .arg(&cfg)
-            .arg("--quiet")
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
+        let mut child = spawn_training(&cfg, Stdio::null());
         let t0 = Instant::now();
         while data_rows(&run_dir) < after && t0.elapsed() < Duration::from_secs(60) {
             if child.try_wait().unwrap().is_some() {
@@ -306,14 +311,7 @@ fn sigterm_writes_a_checkpoint_and_exits_cleanly() {
     let d = tempfile::tempdir().unwrap();
     let run_dir = d.path().join("run");
     let cfg = tiny_config(d.path(), &run_dir, 400);
-    let child = train_bin()
-        .arg("--config")
-        .arg(&cfg)
-        .arg("--quiet")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = spawn_training(&cfg, Stdio::piped());
     let t0 = Instant::now();
     while data_rows(&run_dir) < 3 && t0.elapsed() < Duration::from_secs(60) {
         std::thread::sleep(Duration::from_millis(1));
