@@ -544,6 +544,27 @@ fn with_net<F: Fn() -> Box<dyn Planner> + Send + Sync + 'static>(
     })
 }
 
+/// The planners' labels, refusing two planners with one label (their rows would be pooled in
+/// every table).
+///
+/// # Errors
+/// [`Error::Config`] naming the label given twice.
+pub fn unique_labels(planners: &[Box<dyn PlannerFactory>]) -> Result<Vec<String>> {
+    let labels: Vec<String> = planners.iter().map(|p| p.label()).collect();
+    for (i, l) in labels.iter().enumerate() {
+        if labels[..i].contains(l) {
+            return Err(Error::config(
+                "planners",
+                format!(
+                    "two planners are labelled `{l}`: their rows would be pooled; give \
+                     checkpoints distinct names (--label), or planners distinct parameters"
+                ),
+            ));
+        }
+    }
+    Ok(labels)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -325,14 +325,7 @@ fn run(args: RunArgs) -> Result<()> {
     for spec in &specs {
         planners.push(registry.build(spec)?);
     }
-    let labels: Vec<String> = planners.iter().map(|p| p.label()).collect();
-    for (i, l) in labels.iter().enumerate() {
-        if labels[..i].contains(l) {
-            bail!(
-                "two planners are labelled `{l}`: their rows would be pooled; give checkpoints distinct names with --label, or planners distinct parameters"
-            );
-        }
-    }
+    let labels = adr::agents::unique_labels(&planners)?;
     let best = args.best_known.as_deref().map(read_best).transpose()?;
     if let Some(b) = &best {
         for sc in &scenarios {

@@ -101,7 +101,7 @@ impl DebrisField {
             .from_reader(text.as_bytes());
         let headers = rdr.headers().map_err(|e| err(1, e.to_string()))?.clone();
         let col = |name: &str| headers.iter().position(|h| h == name);
-        let need = ["altitude_km", "inclination_deg", "raan_deg", "u0_deg"];
+        let need = FIELD_COLUMNS;
         let mut idx = [0usize; 4];
         for (i, name) in need.iter().enumerate() {
             idx[i] = col(name).ok_or_else(|| {
@@ -115,7 +115,6 @@ impl DebrisField {
             })?;
         }
         let index_col = col("index");
-        let [alt_lo, alt_hi] = ALTITUDE_DOMAIN_KM;
         // (index, line, orbit)
         let mut rows: Vec<(Option<usize>, usize, CircularOrbit)> = Vec::new();
         for rec in rdr.records() {
@@ -132,26 +131,8 @@ impl DebrisField {
                 v[i] = s
                     .parse::<f64>()
                     .map_err(|_| err(line, format!("column `{}`: not a number: {s:?}", need[i])))?;
-                if !v[i].is_finite() {
-                    return Err(err(line, format!("column `{}`: not finite", need[i])));
-                }
             }
-            if !(alt_lo..=alt_hi).contains(&v[0]) {
-                return Err(err(
-                    line,
-                    format!(
-                        "column `altitude_km`: {} km is outside [{alt_lo}, {alt_hi}] km, the \
-                         near-circular LEO regime the transfer model holds for",
-                        v[0]
-                    ),
-                ));
-            }
-            if !(0.0..=180.0).contains(&v[1]) {
-                return Err(err(
-                    line,
-                    format!("column `inclination_deg`: {}° is outside [0°, 180°]", v[1]),
-                ));
-            }
+            let orbit = checked_orbit(v, re_km).map_err(|m| err(line, m))?;
             let index = match index_col {
                 None => None,
                 Some(c) => {
@@ -164,16 +145,7 @@ impl DebrisField {
                     })?)
                 }
             };
-            rows.push((
-                index,
-                line,
-                CircularOrbit {
-                    r_km: re_km + v[0],
-                    inc_rad: v[1] * DEG,
-                    raan_rad: v[2] * DEG,
-                    u0_rad: v[3] * DEG,
-                },
-            ));
+            rows.push((index, line, orbit));
         }
         if rows.is_empty() {
             return Err(err(1, "the field has no debris rows".into()));
@@ -210,6 +182,25 @@ impl DebrisField {
         })
     }
 
+    /// A field from rows `[altitude_km, inclination_deg, raan_deg, u0_deg]` (row k = debris k),
+    /// checked like a CSV's rows.
+    ///
+    /// # Errors
+    /// [`Error::Config`] naming the row (`field[k]`) and column of the first bad value, or an
+    /// empty field.
+    pub fn from_rows(rows: &[[f64; 4]], re_km: f64) -> Result<Self> {
+        if rows.is_empty() {
+            return Err(Error::config("field", "the field has no debris rows"));
+        }
+        rows.iter()
+            .enumerate()
+            .map(|(k, &v)| {
+                checked_orbit(v, re_km).map_err(|m| Error::config(format!("field[{k}]"), m))
+            })
+            .collect::<Result<Vec<_>>>()
+            .map(|debris| DebrisField { debris })
+    }
+
     /// Read a field CSV file.
     ///
     /// # Errors
@@ -219,17 +210,26 @@ impl DebrisField {
         Self::from_csv_str(&text, path, re_km)
     }
 
+    /// The rows `[altitude_km, inclination_deg, raan_deg, u0_deg]` of [`Self::from_rows`].
+    pub fn to_rows(&self, re_km: f64) -> Vec<[f64; 4]> {
+        self.debris
+            .iter()
+            .map(|o| {
+                [
+                    o.r_km - re_km,
+                    o.inc_rad / DEG,
+                    o.raan_rad / DEG,
+                    o.u0_rad / DEG,
+                ]
+            })
+            .collect()
+    }
+
     /// CSV text of this field, 12 decimals, in the reference's format.
     pub fn to_csv_string(&self, re_km: f64) -> String {
-        let mut s = String::from("index,altitude_km,inclination_deg,raan_deg,u0_deg\n");
-        for (k, o) in self.debris.iter().enumerate() {
-            s.push_str(&format!(
-                "{k},{:.12},{:.12},{:.12},{:.12}\n",
-                o.r_km - re_km,
-                o.inc_rad / DEG,
-                o.raan_rad / DEG,
-                o.u0_rad / DEG
-            ));
+        let mut s = format!("index,{}\n", FIELD_COLUMNS.join(","));
+        for (k, [h, i, o, u]) in self.to_rows(re_km).into_iter().enumerate() {
+            s.push_str(&format!("{k},{h:.12},{i:.12},{o:.12},{u:.12}\n"));
         }
         s
     }
@@ -243,9 +243,68 @@ impl DebrisField {
     }
 }
 
+/// Column names of a field row, in [`DebrisField::from_rows`] order.
+pub const FIELD_COLUMNS: [&str; 4] = ["altitude_km", "inclination_deg", "raan_deg", "u0_deg"];
+
+/// The orbit of a row `[altitude_km, inclination_deg, raan_deg, u0_deg]`: every value finite,
+/// the altitude inside [`ALTITUDE_DOMAIN_KM`] (the near-circular LEO regime the transfer model
+/// holds for) and the inclination in [0°, 180°]; else a message naming the column.
+fn checked_orbit(v: [f64; 4], re_km: f64) -> std::result::Result<CircularOrbit, String> {
+    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+        return Err(format!("column `{}`: not finite", FIELD_COLUMNS[i]));
+    }
+    let [alt_lo, alt_hi] = ALTITUDE_DOMAIN_KM;
+    if !(alt_lo..=alt_hi).contains(&v[0]) {
+        return Err(format!(
+            "column `altitude_km`: {} km is outside [{alt_lo}, {alt_hi}] km, the near-circular \
+             LEO regime the transfer model holds for",
+            v[0]
+        ));
+    }
+    if !(0.0..=180.0).contains(&v[1]) {
+        return Err(format!(
+            "column `inclination_deg`: {}° is outside [0°, 180°]",
+            v[1]
+        ));
+    }
+    Ok(CircularOrbit {
+        r_km: re_km + v[0],
+        inc_rad: v[1] * DEG,
+        raan_rad: v[2] * DEG,
+        u0_rad: v[3] * DEG,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn rows_round_trip_and_bad_rows_are_named() {
+        let cfg = EnvConfig::default();
+        let f = DebrisField::from_seed(3, &cfg);
+        let rows = f.to_rows(cfg.re_km);
+        let g = DebrisField::from_rows(&rows, cfg.re_km).unwrap();
+        for (a, b) in f.debris.iter().zip(&g.debris) {
+            assert!((a.r_km - b.r_km).abs() < 1e-9 && (a.u0_rad - b.u0_rad).abs() < 1e-12);
+        }
+        let mut bad = rows.clone();
+        bad[4][0] = 2500.0;
+        let e = DebrisField::from_rows(&bad, cfg.re_km)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("field[4]") && e.contains("altitude_km"), "{e}");
+        bad[4] = rows[4];
+        bad[7][2] = f64::INFINITY;
+        let e = DebrisField::from_rows(&bad, cfg.re_km)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("field[7]") && e.contains("raan_deg") && e.contains("not finite"),
+            "{e}"
+        );
+        assert!(DebrisField::from_rows(&[], cfg.re_km).is_err());
+    }
 
     #[test]
     fn sampled_fields_respect_the_ranges_and_are_seeded() {

@@ -456,6 +456,16 @@ impl AdrEnv {
         &self.tables
     }
 
+    /// The debris field of the current episode (index k = action k).
+    pub fn field(&self) -> DebrisField {
+        DebrisField {
+            debris: self.tables.objects[..self.cfg.n_debris]
+                .iter()
+                .map(|o| o.orbit)
+                .collect(),
+        }
+    }
+
     /// The current mission (after any DR draw).
     pub fn mission(&self) -> Mission {
         self.mission

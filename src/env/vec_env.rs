@@ -7,7 +7,7 @@
 //! Environment i's RNG is seeded with [`env_seed`]`(seed, i)`, so the trajectories
 //! depend on the seed only, never on the thread count.
 
-use crate::env::{AdrEnv, EnvConfig, obs_size};
+use crate::env::{AdrEnv, EnvConfig, PlaneMode, StepInfo, obs_size};
 use crate::error::Result;
 
 /// Seed of environment `index` of a vectorized env with base `seed` (SplitMix64 of both).
@@ -20,6 +20,19 @@ pub fn env_seed(seed: u64, index: usize) -> u64 {
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
 }
+
+/// The [`VecEnv::infos`] entry of an environment that has not stepped since its reset.
+const NO_STEP: StepInfo = StepInfo {
+    dv_used_km_s: 0.0,
+    dt_used_s: 0.0,
+    h_coe_km: f64::NAN,
+    plane_mode: PlaneMode::A,
+    t_s: 0.0,
+    dv_rem_km_s: 0.0,
+    visited_count: 0,
+    n_refuel: 0,
+    invalid_action: false,
+};
 
 /// Summary of a finished episode.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -55,6 +68,7 @@ struct Job<'a> {
     fin: &'a mut [f32],
     masks: &'a mut [bool],
     rew: &'a mut f32,
+    info: &'a mut StepInfo,
     term: &'a mut bool,
     trunc: &'a mut bool,
     epr: &'a mut f64,
@@ -68,6 +82,7 @@ impl Job<'_> {
         let env = &mut *self.env;
         let s = env.step(self.act);
         *self.rew = s.reward as f32;
+        *self.info = s.info;
         *self.term = s.terminated;
         *self.trunc = s.truncated;
         *self.epr += s.reward;
@@ -108,6 +123,9 @@ pub struct VecEnv {
     pub truncated: Vec<bool>,
     /// Observation that ended the episode, valid where `terminated || truncated`.
     pub final_obs: Vec<f32>,
+    /// What each environment's last step reported (for a finished episode: its last step, before
+    /// the reset).
+    pub infos: Vec<StepInfo>,
     ep_reward: Vec<f64>,
     ep_len: Vec<usize>,
     finished: Vec<EpisodeStats>,
@@ -138,6 +156,7 @@ impl VecEnv {
             terminated: vec![false; n_envs],
             truncated: vec![false; n_envs],
             final_obs: vec![0.0; n_envs * os],
+            infos: vec![NO_STEP; n_envs],
             ep_reward: vec![0.0; n_envs],
             ep_len: vec![0; n_envs],
             finished: Vec::new(),
@@ -194,6 +213,7 @@ impl VecEnv {
             .zip(self.final_obs.chunks_mut(os))
             .zip(self.masks.chunks_mut(na))
             .zip(self.rewards.iter_mut())
+            .zip(self.infos.iter_mut())
             .zip(self.terminated.iter_mut())
             .zip(self.truncated.iter_mut())
             .zip(self.ep_reward.iter_mut())
@@ -201,7 +221,13 @@ impl VecEnv {
             .zip(actions)
             .enumerate()
             .map(
-                |(i, (((((((((env, obs), fin), masks), rew), term), trunc), epr), epl), &act))| {
+                |(
+                    i,
+                    (
+                        (((((((((env, obs), fin), masks), rew), info), term), trunc), epr), epl),
+                        &act,
+                    ),
+                )| {
                     std::sync::Mutex::new(Job {
                         index: i,
                         env,
@@ -209,6 +235,7 @@ impl VecEnv {
                         fin,
                         masks,
                         rew,
+                        info,
                         term,
                         trunc,
                         epr,
@@ -246,6 +273,29 @@ impl VecEnv {
             jobs.into_iter()
                 .filter_map(|j| j.into_inner().expect("vec env job").done),
         );
+    }
+
+    /// Start a new episode in environment `i`, its RNG reseeded with `seed` when given (as
+    /// [`AdrEnv::reset_seeded`]), else drawn from its own RNG; its running episode sums restart
+    /// and its buffers hold the new first observation and mask.
+    ///
+    /// # Panics
+    /// If `i >= n_envs`.
+    pub fn reset_env(&mut self, i: usize, seed: Option<u64>) {
+        let (os, na) = (self.obs_size, self.n_actions);
+        let e = &mut self.envs[i];
+        match seed {
+            Some(s) => e.reset_seeded(s),
+            None => e.reset(),
+        }
+        e.write_observation(&mut self.obs[i * os..(i + 1) * os]);
+        self.masks[i * na..(i + 1) * na].copy_from_slice(e.action_masks());
+        self.rewards[i] = 0.0;
+        self.terminated[i] = false;
+        self.truncated[i] = false;
+        self.infos[i] = NO_STEP;
+        self.ep_reward[i] = 0.0;
+        self.ep_len[i] = 0;
     }
 
     /// Capture every environment's state and the running episode sums.
