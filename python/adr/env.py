@@ -146,8 +146,12 @@ class AdrEnv(gym.Env):
     def render(self) -> str | None:
         if self.render_mode != "ansi":
             return None
-        e = self._env
+        st = self._env.state()
         return (
-            f"t = {e.t_s / 3600:.2f} h, dv left = {e.dv_rem_km_s * 1000:.1f} m/s, "
-            f"visited {e.visited_count}/{e.n_debris}, refuels {e.n_refuel}"
+            f"t = {st['t_s'] / 3600:.2f} h, dv left = {st['dv_rem_km_s'] * 1000:.1f} m/s, "
+            f"visited {st['visited_count']}/{self.n_debris}, refuels {st['n_refuel']}"
         )
+
+    def state(self) -> dict[str, Any]:
+        """``t_s``, ``dv_rem_km_s``, ``visited_count``, ``n_refuel``, ``steps`` and ``done``."""
+        return self._env.state()

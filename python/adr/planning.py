@@ -105,13 +105,13 @@ def _planner_items(planners: str | Iterable[str]) -> list[str]:
 
 def plan(
     field: Any = None,
-    mission: str = "nominal",
+    mission: str | dict[str, float] = "nominal",
     planner: str = "greedy-ratio",
     *,
     n_debris: int = 50,
     dv_max_km_s: float | None = None,
     duration_days: float | None = None,
-    seed: int = 0,
+    seed: int | None = None,
     mcts_simulations: int = 200,
 ) -> list[dict[str, Any]]:
     """Plan one mission with one planner of the registry and return the plan, one dict per
@@ -121,17 +121,32 @@ def plan(
     Args:
         field: a seed (the evaluator's field of that seed), a CSV path, or an (N, 4) array of
             ``[altitude_km, inclination_deg, raan_deg, u0_deg]`` rows; ``None`` uses ``seed``.
-        mission: the scenario (``"nominal"``, ``"time"``, ``"fuel"``), whose budget and
-            duration ``dv_max_km_s`` / ``duration_days`` override.
+        mission: the scenario (``"nominal"``, ``"time"``, ``"fuel"``), or a dict with
+            ``dv_max_km_s`` and/or ``duration_days`` (over the nominal mission); the keyword
+            arguments of the same names override either.
         planner: ``NAME[:KEY=VALUE,...]`` as on ``adr-eval --planners``, e.g. ``"beam:width=16"``
             or ``"puct:policy=checkpoints/objectwise-randomized,sims=400"``.
-        seed: seed of the planner's randomness (and of the field when ``field`` is ``None``).
+        seed: seed of the planner's randomness (and of the field when ``field`` is ``None``);
+            by default the field's seed when ``field`` is one (as the evaluator seeds a case),
+            else 0. So ``plan(1000 + k, ...)`` is ``adr-eval``'s case k for every planner.
     """
     if not isinstance(planner, str):
         raise TypeError(f"planner: expected a string like 'beam:width=16', got {planner!r}")
+    scenario = mission
+    if isinstance(mission, dict):
+        unknown = set(mission) - {"dv_max_km_s", "duration_days"}
+        if unknown:
+            raise ValueError(f"mission: unknown key(s) {sorted(unknown)}; expected 'dv_max_km_s', 'duration_days'")
+        scenario = "nominal"
+        dv_max_km_s = mission.get("dv_max_km_s") if dv_max_km_s is None else dv_max_km_s
+        duration_days = mission.get("duration_days") if duration_days is None else duration_days
+    elif not isinstance(mission, str):
+        raise TypeError(f"mission: expected a scenario name or a dict, got {mission!r}")
+    if seed is None:
+        seed = int(field) if isinstance(field, (int, np.integer)) and not isinstance(field, bool) else 0
     steps = _adr.plan_json(
         planner,
-        scenario=mission,
+        scenario=scenario,
         n_debris=n_debris,
         dv_max_km_s=dv_max_km_s,
         duration_days=duration_days,

@@ -378,35 +378,18 @@ impl PyEnv {
         let m = lock(&self.env).mission();
         (m.dv_max_km_s, m.duration_s)
     }
-    /// Mission time, s.
-    #[getter]
-    fn t_s(&self) -> f64 {
-        lock(&self.env).t_s()
-    }
-    /// Δv left, km/s.
-    #[getter]
-    fn dv_rem_km_s(&self) -> f64 {
-        lock(&self.env).dv_rem_km_s()
-    }
-    /// Debris visited so far.
-    #[getter]
-    fn visited_count(&self) -> usize {
-        lock(&self.env).visited_count()
-    }
-    /// Refuels so far.
-    #[getter]
-    fn n_refuel(&self) -> usize {
-        lock(&self.env).n_refuel()
-    }
-    /// Steps taken in this episode.
-    #[getter]
-    fn steps(&self) -> usize {
-        lock(&self.env).steps()
-    }
-    /// The episode has ended.
-    #[getter]
-    fn done(&self) -> bool {
-        lock(&self.env).is_done()
+    /// The state beside the observation: `t_s` (mission time), `dv_rem_km_s`,
+    /// `visited_count`, `n_refuel`, `steps` (this episode's) and `done`.
+    fn state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let env = lock(&self.env);
+        let d = PyDict::new(py);
+        d.set_item("t_s", env.t_s())?;
+        d.set_item("dv_rem_km_s", env.dv_rem_km_s())?;
+        d.set_item("visited_count", env.visited_count())?;
+        d.set_item("n_refuel", env.n_refuel())?;
+        d.set_item("steps", env.steps())?;
+        d.set_item("done", env.is_done())?;
+        Ok(d)
     }
     /// Every environment setting, as JSON (the `[env]` table of a training config).
     #[getter]

@@ -104,10 +104,14 @@ def test_a_bad_reset_loses_nothing():
     env = adr.AdrEnv(n_debris=6)
     env.reset(seed=3)
     env.step(int(np.flatnonzero(env.action_masks())[0]))
-    before = (env._env.t_s, env._env.dv_rem_km_s, env._env.visited_count)
+    before, obs = env.state(), env._env.observation()
+    assert before["steps"] == 1
     with pytest.raises(ValueError):
         env.reset(options={"dv_max_km_s": -2.0})
-    assert (env._env.t_s, env._env.dv_rem_km_s, env._env.visited_count) == before
+    with pytest.raises(ValueError):
+        env.reset(options={"field": np.zeros((6, 4))})
+    assert env.state() == before
+    np.testing.assert_array_equal(env._env.observation(), obs)
 
 
 def test_policies(tmp_path):
@@ -146,6 +150,8 @@ def test_planners():
         adr.evaluate(cases=1)
     with raises(TypeError, "planner"):
         adr.plan(1000, planner=3)
+    with raises(ValueError, "mission", "dv_max"):
+        adr.plan(1000, {"dv_max": 2.0})
 
 
 def test_random_bad_input_never_panics():

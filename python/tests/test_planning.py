@@ -60,7 +60,7 @@ def test_evaluate_rows_make_a_dataframe():
 
 def test_plan_replays_and_matches_the_evaluator():
     """A plan is the evaluator's plan of the same case, and replays step for step."""
-    for spec in ("greedy-ratio", "beam:width=4,top_k=4"):
+    for spec in ("greedy-ratio", "beam:width=4,top_k=4", "random", "mcts:sims=20"):
         steps = adr.plan(1002, "time", spec)
         row = adr.evaluate(spec, scenarios="time", cases=3)[2]
         assert " ".join(str(s["action"]) for s in steps) == row["plan"]
@@ -75,6 +75,8 @@ def test_plan_takes_arrays_csvs_and_missions():
     with open(DATA / "itest_seed1000_greedy_ratio_trace.csv") as f:
         ref = [int(r["action"]) for r in csv.DictReader(f)]
     assert [s["action"] for s in a] == [s["action"] for s in b] == ref
+    assert adr.plan(1001, {"dv_max_km_s": 1.0}, "rollout") == adr.plan(1001, "fuel", "rollout")
+    assert adr.plan(1001, {"duration_days": 3.0}, "rollout") == adr.plan(1001, "time", "rollout")
     small = adr.plan(rows[:10], "nominal", "greedy-ratio", dv_max_km_s=0.5)
     assert small and all(0 <= s["action"] <= 10 for s in small)
     assert all(0.0 <= s["dv_left_m_s"] <= 500.0 for s in small)
