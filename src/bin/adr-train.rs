@@ -8,7 +8,7 @@ use anyhow::{Context, Result, bail};
 use clap::Parser;
 
 use adr::ppo::train::{self, TrainOptions};
-use adr::ppo::{PolicyKind, TrainConfig};
+use adr::ppo::{GradShards, PolicyKind, TrainConfig};
 
 #[derive(Parser, Debug)]
 #[command(
@@ -95,28 +95,40 @@ fn dry_run(cfg: &TrainConfig, iters: u64) -> Result<train::TrainSummary> {
 
 fn bench() -> Result<()> {
     // Whole training iterations (rollout + update), no files written. SB3's defaults are
-    // n_steps 2048 with one env; we collect the same 2048 steps as 16 envs × 128 steps.
+    // n_steps 2048 with one env; we collect the same 2048 steps as 16 envs × 128 steps. Each
+    // minibatch size runs with the default `grad_shards = "auto"` and with every fixed count up
+    // to the thread count, interleaved, so the chosen setting can be compared with the best.
+    let threads = rayon::current_num_threads();
+    let mut shard_settings = vec![GradShards::Auto];
+    shard_settings.extend((1..=threads.max(2)).map(GradShards::Fixed));
     for kind in [PolicyKind::Mlp, PolicyKind::Objectwise] {
-        for batch in [64usize, 2048] {
-            let mut cfg = TrainConfig::default();
-            cfg.policy.kind = kind;
-            cfg.ppo.n_envs = 16;
-            cfg.ppo.n_steps = 128;
-            cfg.ppo.batch_size = batch;
-            let iters = 2;
-            let s = dry_run(&cfg, iters)?;
-            // 2·MACs per row forward, ×3 for forward + backward, every row of every epoch
-            let steps = cfg.ppo.n_steps * cfg.ppo.n_envs;
-            let rows = (steps * cfg.ppo.n_epochs) as f64 * iters as f64;
-            let flop = 2.0 * s.model.macs() as f64 * 3.0 * rows;
-            println!(
-                "{kind:?} batch {batch:4}: {:6.0} steps/s ({iters} iterations × {steps} steps, {} epochs); rollout {:.2} s, update {:.2} s = {:.1} GFLOP/s",
-                s.global_step as f64 / s.seconds,
-                cfg.ppo.n_epochs,
-                s.rollout_seconds,
-                s.update_seconds,
-                flop / s.update_seconds / 1e9
-            );
+        for batch in [64usize, 256, 512, 2048] {
+            for &shards in &shard_settings {
+                let mut cfg = TrainConfig::default();
+                cfg.policy.kind = kind;
+                cfg.ppo.n_envs = 16;
+                cfg.ppo.n_steps = 128;
+                cfg.ppo.batch_size = batch;
+                cfg.ppo.grad_shards = shards;
+                let iters = 2;
+                let s = dry_run(&cfg, iters)?;
+                let macs = s.model.macs();
+                let chosen = shards.resolve(batch, macs, s.model.parameters(), threads);
+                // 2·MACs per row forward, ×3 for forward + backward, every row of every epoch
+                let steps = cfg.ppo.n_steps * cfg.ppo.n_envs;
+                let rows = (steps * cfg.ppo.n_epochs) as f64 * iters as f64;
+                let flop = 2.0 * macs as f64 * 3.0 * rows;
+                println!(
+                    "{kind:?} ({:.2} MMAC/row) batch {batch:4} grad_shards {:>4} (= {chosen}): {:6.0} steps/s ({iters} iterations × {steps} steps, {} epochs); rollout {:.2} s, update {:.2} s = {:.1} GFLOP/s",
+                    macs as f64 / 1e6,
+                    shards.to_string(),
+                    s.global_step as f64 / s.seconds,
+                    cfg.ppo.n_epochs,
+                    s.rollout_seconds,
+                    s.update_seconds,
+                    flop / s.update_seconds / 1e9
+                );
+            }
         }
     }
     // The shipped nominal config as it trains (its own batch, epochs and shards), no files.

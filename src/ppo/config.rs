@@ -42,6 +42,89 @@ pub struct InitConfig {
     pub optimizer: InitOptimizer,
 }
 
+/// How many row blocks each minibatch's gradient is computed in (`ppo.grad_shards`): a count, or
+/// `"auto"`, which [`GradShards::resolve`] turns into a count from the minibatch's work and the
+/// thread count when a run starts (the run's `config.toml` records the count, so a resumed run
+/// keeps it on any machine).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum GradShards {
+    /// One block per [`AUTO_REUSE_PER_SHARD`] of the minibatch's weight reuse (rows × MACs
+    /// per row ÷ parameters, rounded), at least 1, at most the thread count.
+    #[default]
+    Auto,
+    /// Exactly this many blocks.
+    Fixed(usize),
+}
+
+/// How much weight reuse (forward multiply-adds per parameter: rows × MACs per row ÷
+/// parameters) one gradient shard must hold for `"auto"` to split a minibatch. A minibatch's
+/// fixed costs (summing the shards' gradients, clipping, the Adam step) scale with the
+/// parameters and do not parallelise; its row work does. For the 2×256 MLP the reuse is the row
+/// count (MACs per row ≈ parameters), so it splits from 256 rows and not at SB3's 64; the
+/// object-wise network reuses its few weights on every object, so it splits from 64 rows.
+/// Chosen from `adr-train --bench` on 2 cores (README, Speed).
+pub const AUTO_REUSE_PER_SHARD: usize = 128;
+
+impl GradShards {
+    /// The shard count for minibatches of `batch_size` rows of a model of `macs_per_row`
+    /// multiply-adds per row and `params` parameters, on `threads` threads.
+    pub fn resolve(
+        self,
+        batch_size: usize,
+        macs_per_row: usize,
+        params: usize,
+        threads: usize,
+    ) -> usize {
+        match self {
+            GradShards::Fixed(n) => n,
+            GradShards::Auto => {
+                let reuse = batch_size as f64 * macs_per_row as f64 / params.max(1) as f64;
+                ((reuse / AUTO_REUSE_PER_SHARD as f64).round() as usize)
+                    .clamp(1, threads.max(1))
+                    .min(batch_size.max(1))
+            }
+        }
+    }
+}
+
+impl Serialize for GradShards {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        match self {
+            GradShards::Auto => s.serialize_str("auto"),
+            GradShards::Fixed(n) => s.serialize_u64(*n as u64),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for GradShards {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Count(u64),
+            Word(String),
+        }
+        match Raw::deserialize(d)
+            .map_err(|_| serde::de::Error::custom("expected a shard count or \"auto\""))?
+        {
+            Raw::Count(n) => Ok(GradShards::Fixed(n as usize)),
+            Raw::Word(w) if w == "auto" => Ok(GradShards::Auto),
+            Raw::Word(w) => Err(serde::de::Error::custom(format!(
+                "expected a shard count or \"auto\", got \"{w}\""
+            ))),
+        }
+    }
+}
+
+impl std::fmt::Display for GradShards {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            GradShards::Auto => f.write_str("auto"),
+            GradShards::Fixed(n) => write!(f, "{n}"),
+        }
+    }
+}
+
 /// MaskablePPO hyperparameters. Defaults are SB3's.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -81,8 +164,9 @@ pub struct PpoConfig {
     /// Row blocks each minibatch's loss and gradient are computed in, in parallel on
     /// separate autodiff replicas and summed (not in SB3: a speed setting). The result equals
     /// one whole-minibatch gradient up to float summation order, and depends on this number,
-    /// never on the machine's thread count.
-    pub grad_shards: usize,
+    /// never on the machine's thread count. `"auto"` (the default) picks it from the
+    /// minibatch's work and the thread count at the start of a run ([`GradShards::resolve`]).
+    pub grad_shards: GradShards,
 }
 
 impl Default for PpoConfig {
@@ -104,7 +188,7 @@ impl Default for PpoConfig {
             max_grad_norm: 0.5,
             target_kl: None,
             adam_eps: 1e-5,
-            grad_shards: 2,
+            grad_shards: GradShards::Auto,
         }
     }
 }
@@ -292,7 +376,13 @@ impl TrainConfig {
             ("n_envs", p.n_envs),
             ("batch_size", p.batch_size),
             ("n_epochs", p.n_epochs),
-            ("grad_shards", p.grad_shards),
+            (
+                "grad_shards",
+                match p.grad_shards {
+                    GradShards::Fixed(n) => n,
+                    GradShards::Auto => 1,
+                },
+            ),
         ] {
             if v == 0 {
                 return Err(Error::config(format!("ppo.{name}"), "must be at least 1"));
@@ -317,10 +407,12 @@ impl TrainConfig {
                 format!("{} exceeds n_steps × n_envs = {rollout}", p.batch_size),
             ));
         }
-        if p.grad_shards > p.batch_size {
+        if let GradShards::Fixed(n) = p.grad_shards
+            && n > p.batch_size
+        {
             return Err(Error::config(
                 "ppo.grad_shards",
-                format!("{} exceeds batch_size = {}", p.grad_shards, p.batch_size),
+                format!("{n} exceeds batch_size = {}", p.batch_size),
             ));
         }
         if p.normalize_advantage && p.batch_size < 2 {
@@ -368,6 +460,47 @@ impl TrainConfig {
 mod tests {
     use super::*;
     use crate::env::config::{DURATION_LIMIT_DAYS, DV_MAX_LIMIT_KM_S};
+
+    #[test]
+    fn grad_shards_auto_splits_by_weight_reuse_and_threads() {
+        let r = AUTO_REUSE_PER_SHARD;
+        // an MLP-like model (MACs per row = parameters): the reuse is the row count
+        assert_eq!(GradShards::Auto.resolve(64, 1000, 1000, 8), 1);
+        assert_eq!(GradShards::Auto.resolve(r + r / 4, 1000, 1000, 8), 1);
+        assert_eq!(GradShards::Auto.resolve(2 * r - 2, 1000, 1000, 8), 2);
+        assert_eq!(GradShards::Auto.resolve(3 * r, 1000, 1000, 8), 3);
+        assert_eq!(GradShards::Auto.resolve(3 * r, 1000, 1000, 2), 2);
+        // weights reused 50 times per row: 64 rows already split
+        assert_eq!(GradShards::Auto.resolve(64, 50_000, 1000, 2), 2);
+        // never more shards than rows, never fewer than one
+        assert_eq!(GradShards::Auto.resolve(2, 10_000_000, 1, 8), 2);
+        assert_eq!(GradShards::Auto.resolve(64, 1000, 1000, 0), 1);
+        assert_eq!(GradShards::Fixed(3).resolve(64, 1, 1, 1), 3);
+    }
+
+    #[test]
+    fn grad_shards_read_a_count_or_auto_and_name_the_field() {
+        let p = std::path::Path::new("c.toml");
+        let c = TrainConfig::from_toml("[ppo]\ngrad_shards = 3\n", p).unwrap();
+        assert_eq!(c.ppo.grad_shards, GradShards::Fixed(3));
+        let c = TrainConfig::from_toml("[ppo]\ngrad_shards = \"auto\"\n", p).unwrap();
+        assert_eq!(c.ppo.grad_shards, GradShards::Auto);
+        assert_eq!(TrainConfig::default().ppo.grad_shards, GradShards::Auto);
+        let e = TrainConfig::from_toml("[ppo]\ngrad_shards = \"many\"\n", p)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("grad_shards") && e.contains("auto"), "{e}");
+        let printed = toml::to_string(&TrainConfig::default()).unwrap();
+        assert!(printed.contains("grad_shards = \"auto\""), "{printed}");
+        let mut c = TrainConfig::default();
+        c.ppo.grad_shards = GradShards::Fixed(0);
+        assert!(
+            c.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("ppo.grad_shards")
+        );
+    }
 
     proptest::proptest! {
         /// Arbitrary bytes as a training config never panic the reader or the validation.

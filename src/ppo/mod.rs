@@ -18,8 +18,8 @@ pub mod train;
 pub mod update;
 
 pub use config::{
-    BackendKind, InitConfig, InitOptimizer, LrSchedule, PolicyConfig, PolicyKind, PpoConfig,
-    TrainConfig,
+    BackendKind, GradShards, InitConfig, InitOptimizer, LrSchedule, PolicyConfig, PolicyKind,
+    PpoConfig, TrainConfig,
 };
 pub use model::ActorCritic;
 

@@ -408,6 +408,11 @@ impl ActorCritic {
             ActorCritic::Objectwise(m) => m.macs(),
         }
     }
+
+    /// Number of scalar parameters (burn's `num_params`, callable without importing burn).
+    pub fn parameters(&self) -> usize {
+        self.num_params()
+    }
 }
 
 #[cfg(test)]

@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 use crate::env::{AdrEnv, DebrisField, RngState, Scenario, VecEnv, VecEnvSnapshot, case_seed};
 use crate::error::{Error, Result, write_atomic};
 use crate::ppo::checkpoint::{self, Meta};
-use crate::ppo::config::{EVAL_SEED_BASE, LrSchedule, TrainConfig};
+use crate::ppo::config::{EVAL_SEED_BASE, GradShards, LrSchedule, TrainConfig};
 use crate::ppo::dist::{argmax_row, sample_row};
 use crate::ppo::gae::compute_gae;
 use crate::ppo::model::ActorCritic;
@@ -308,6 +308,27 @@ pub fn read_run_config(run_dir: &Path) -> Result<TrainConfig> {
     TrainConfig::from_toml(&text, &p)
 }
 
+/// `cfg` with `ppo.grad_shards = "auto"` replaced by the count [`GradShards::resolve`] gives for
+/// `model` on this machine's threads (said on stderr when `tell`).
+pub fn with_shards_resolved(cfg: &TrainConfig, model: &ActorCritic, tell: bool) -> TrainConfig {
+    let mut c = cfg.clone();
+    if c.ppo.grad_shards == GradShards::Auto {
+        let threads = rayon::current_num_threads();
+        let (macs, params) = (model.macs(), model.parameters());
+        let n = GradShards::Auto.resolve(c.ppo.batch_size, macs, params, threads);
+        if tell {
+            eprintln!(
+                "adr-train: grad_shards \"auto\" = {n} (minibatch {} rows × {:.2} MMAC per row \
+                 over {params} parameters, {threads} threads)",
+                c.ppo.batch_size,
+                macs as f64 / 1e6
+            );
+        }
+        c.ppo.grad_shards = GradShards::Fixed(n);
+    }
+    c
+}
+
 /// Write `cfg` as the resolved config of its run directory (`config.toml`, atomically).
 ///
 /// # Errors
@@ -337,7 +358,15 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
     let derived = cfg.validate()?;
     let device = crate::ppo::device(cfg.backend)?;
     let ad = device.clone().autodiff();
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let mut model = ActorCritic::new(&cfg.policy, cfg.env.n_debris, &mut rng, &ad)?;
+    // `grad_shards = "auto"` becomes a count now, and the run's config.toml records the count
+    let resolved = with_shards_resolved(cfg, &model, opts.progress);
+    let cfg = &resolved;
     let p = &cfg.ppo;
+    let shards = p
+        .grad_shards
+        .resolve(p.batch_size, model.macs(), model.parameters(), 1);
     let run_dir: PathBuf = cfg.run_dir.clone();
     let (os, na, ne, ns) = (
         cfg.env.obs_size(),
@@ -345,8 +374,6 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
         p.n_envs,
         p.n_steps,
     );
-    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-    let mut model = ActorCritic::new(&cfg.policy, cfg.env.n_debris, &mut rng, &ad)?;
     let mut optim = AdamConfig::new().with_epsilon(p.adam_eps as f32).init();
     let mut venv = VecEnv::new(&cfg.env, ne, cfg.seed.wrapping_add(1))?;
     let mut state = TrainerState {
@@ -610,8 +637,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
                 if p.normalize_advantage && mb.len() > 1 {
                     normalize(&mut mb.advantages);
                 }
-                let (st, mut gp) =
-                    sharded_grads(&model, &mb, p.grad_shards, &ids, p, p.clip_range, &ad);
+                let (st, mut gp) = sharded_grads(&model, &mb, shards, &ids, p, p.clip_range, &ad);
                 if !st.loss.is_finite() {
                     return Err(Error::NonFinite {
                         step: state.global_step,
