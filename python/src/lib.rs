@@ -61,30 +61,41 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 // ---------------------------------------------------------------------------------------------
 // configuration
 
-/// The environment settings of the constructors, validated.
-#[allow(clippy::too_many_arguments)]
-fn env_config(
-    scenario: &str,
-    n_debris: usize,
-    randomize: bool,
-    dv_max_km_s: Option<f64>,
-    duration_days: Option<f64>,
-    dv_range_km_s: Option<[f64; 2]>,
-    duration_range_days: Option<[f64; 2]>,
-    reserve_return: bool,
-) -> PyResult<EnvConfig> {
-    let mut cfg = EnvConfig::for_scenario(Scenario::parse(scenario).map_err(py_err)?);
-    cfg.n_debris = n_debris;
-    cfg.randomize = randomize;
-    cfg.dv_max_km_s = dv_max_km_s;
-    cfg.duration_days = duration_days;
-    if let Some(r) = dv_range_km_s {
-        cfg.randomization.dv_max_km_s = r;
+/// The environment settings of the constructors (keyword arguments of `adr.AdrEnv`), validated:
+/// `scenario`, `n_debris`, `randomize`, `dv_max_km_s`, `duration_days`, `dv_range_km_s`,
+/// `duration_range_days`, `reserve_return`. A `None` value keeps the default.
+fn env_config(settings: Option<&Bound<'_, PyDict>>) -> PyResult<EnvConfig> {
+    let mut cfg = EnvConfig::default();
+    let Some(settings) = settings else {
+        return Ok(cfg);
+    };
+    for (k, v) in settings.iter() {
+        let key: String = k.extract()?;
+        if v.is_none() {
+            continue;
+        }
+        let bad = |e: PyErr| value_err(&key, e.to_string());
+        match key.as_str() {
+            "scenario" => {
+                cfg.scenario =
+                    Scenario::parse(&v.extract::<String>().map_err(bad)?).map_err(py_err)?
+            }
+            "n_debris" => cfg.n_debris = v.extract().map_err(bad)?,
+            "randomize" => cfg.randomize = v.extract().map_err(bad)?,
+            "dv_max_km_s" => cfg.dv_max_km_s = Some(v.extract().map_err(bad)?),
+            "duration_days" => cfg.duration_days = Some(v.extract().map_err(bad)?),
+            "dv_range_km_s" => cfg.randomization.dv_max_km_s = v.extract().map_err(bad)?,
+            "duration_range_days" => cfg.randomization.duration_days = v.extract().map_err(bad)?,
+            "reserve_return" => cfg.reserve_return = v.extract().map_err(bad)?,
+            other => {
+                return Err(pyo3::exceptions::PyTypeError::new_err(format!(
+                    "unexpected keyword argument `{other}`; the environment takes scenario, \
+                     n_debris, randomize, dv_max_km_s, duration_days, dv_range_km_s, \
+                     duration_range_days, reserve_return"
+                )));
+            }
+        }
     }
-    if let Some(r) = duration_range_days {
-        cfg.randomization.duration_days = r;
-    }
-    cfg.reserve_return = reserve_return;
     cfg.validate("").map_err(py_err)?;
     Ok(cfg)
 }
@@ -239,32 +250,12 @@ struct PyEnv {
 
 #[pymethods]
 impl PyEnv {
+    /// An environment of the settings `**settings` (see `adr.AdrEnv`), its generator seeded
+    /// with `seed`.
     #[new]
-    #[pyo3(signature = (scenario="nominal", n_debris=50, randomize=false, dv_max_km_s=None,
-        duration_days=None, dv_range_km_s=None, duration_range_days=None, reserve_return=false,
-        seed=0))]
-    #[allow(clippy::too_many_arguments)]
-    fn new(
-        scenario: &str,
-        n_debris: usize,
-        randomize: bool,
-        dv_max_km_s: Option<f64>,
-        duration_days: Option<f64>,
-        dv_range_km_s: Option<[f64; 2]>,
-        duration_range_days: Option<[f64; 2]>,
-        reserve_return: bool,
-        seed: u64,
-    ) -> PyResult<Self> {
-        let cfg = env_config(
-            scenario,
-            n_debris,
-            randomize,
-            dv_max_km_s,
-            duration_days,
-            dv_range_km_s,
-            duration_range_days,
-            reserve_return,
-        )?;
+    #[pyo3(signature = (seed=0, **settings))]
+    fn new(seed: u64, settings: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        let cfg = env_config(settings)?;
         let mut env = AdrEnv::new(cfg, seed).map_err(py_err)?;
         // a gymnasium env reads every observation, so every step needs the whole transfer
         // table: the fused sweep (bit-identical to the lazy path, as training uses it)
@@ -502,34 +493,17 @@ struct PyVecEnv {
 
 #[pymethods]
 impl PyVecEnv {
+    /// `n_envs` environments of the settings `**settings` (see `adr.AdrEnv`), env i seeded with
+    /// `seed + i`.
     #[new]
-    #[pyo3(signature = (n_envs=16, scenario="nominal", n_debris=50, randomize=false,
-        dv_max_km_s=None, duration_days=None, dv_range_km_s=None, duration_range_days=None,
-        reserve_return=false, seed=0))]
-    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (n_envs=16, seed=0, **settings))]
     fn new(
         py: Python<'_>,
         n_envs: usize,
-        scenario: &str,
-        n_debris: usize,
-        randomize: bool,
-        dv_max_km_s: Option<f64>,
-        duration_days: Option<f64>,
-        dv_range_km_s: Option<[f64; 2]>,
-        duration_range_days: Option<[f64; 2]>,
-        reserve_return: bool,
         seed: u64,
+        settings: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
-        let cfg = env_config(
-            scenario,
-            n_debris,
-            randomize,
-            dv_max_km_s,
-            duration_days,
-            dv_range_km_s,
-            duration_range_days,
-            reserve_return,
-        )?;
+        let cfg = env_config(settings)?;
         if n_envs == 0 {
             return Err(value_err("n_envs", "must be at least 1"));
         }
@@ -862,7 +836,10 @@ fn plan_json(
         ));
     }
     // the field decides the debris count when given as an array or CSV
-    let mut cfg = env_config(scenario, n_debris, false, None, None, None, None, false)?;
+    let settings = PyDict::new(py);
+    settings.set_item("scenario", scenario)?;
+    settings.set_item("n_debris", n_debris)?;
+    let mut cfg = env_config(Some(&settings))?;
     if field_seed.is_some() && (field.is_some() || field_csv.is_some()) {
         return Err(value_err(
             "field",

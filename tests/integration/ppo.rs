@@ -101,6 +101,17 @@ fn resume_equals_an_uninterrupted_run() {
     .unwrap();
     assert_eq!(first.global_step, 768);
     let cfg = adr::ppo::train::read_run_config(b.path()).unwrap();
+    // `grad_shards = "auto"` (the default) is recorded as the count it resolved to, so the
+    // resumed run uses that count on any machine
+    assert_eq!(cb.ppo.grad_shards, adr::ppo::GradShards::Auto);
+    let m = &first.model;
+    let n = adr::ppo::GradShards::Auto.resolve(
+        64,
+        m.macs(),
+        m.parameters(),
+        rayon::current_num_threads(),
+    );
+    assert_eq!(cfg.ppo.grad_shards, adr::ppo::GradShards::Fixed(n));
     let rest = train(
         &cfg,
         &TrainOptions {
