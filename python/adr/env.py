@@ -26,10 +26,8 @@ def field_kwargs(field: Any) -> dict[str, Any]:
             raise ValueError(f"field: a seed must be >= 0, got {field}")
         return {"field_seed": int(field)}
     if isinstance(field, (str, os.PathLike)):
-        path = os.fspath(field)
-        if not os.path.exists(path):
-            raise FileNotFoundError(f"field: no such CSV file: {path}")
-        return {"field_csv": path}
+        # a missing or malformed file is the Rust reader's FileNotFoundError / ValueError
+        return {"field_csv": os.fspath(field)}
     arr = np.asarray(field, dtype=np.float64)
     if arr.ndim != 2:
         raise ValueError(

@@ -165,10 +165,17 @@ impl VecEnv {
             n_actions: na,
         };
         for i in 0..n_envs {
-            v.envs[i].write_observation(&mut v.obs[i * os..(i + 1) * os]);
-            v.masks[i * na..(i + 1) * na].copy_from_slice(v.envs[i].action_masks());
+            v.load_state(i);
         }
         Ok(v)
+    }
+
+    /// Copy environment `i`'s observation and mask into the buffers.
+    fn load_state(&mut self, i: usize) {
+        let (os, na) = (self.obs_size, self.n_actions);
+        let e = &self.envs[i];
+        e.write_observation(&mut self.obs[i * os..(i + 1) * os]);
+        self.masks[i * na..(i + 1) * na].copy_from_slice(e.action_masks());
     }
 
     /// Number of environments.
@@ -282,14 +289,12 @@ impl VecEnv {
     /// # Panics
     /// If `i >= n_envs`.
     pub fn reset_env(&mut self, i: usize, seed: Option<u64>) {
-        let (os, na) = (self.obs_size, self.n_actions);
         let e = &mut self.envs[i];
         match seed {
             Some(s) => e.reset_seeded(s),
             None => e.reset(),
         }
-        e.write_observation(&mut self.obs[i * os..(i + 1) * os]);
-        self.masks[i * na..(i + 1) * na].copy_from_slice(e.action_masks());
+        self.load_state(i);
         self.rewards[i] = 0.0;
         self.terminated[i] = false;
         self.truncated[i] = false;
@@ -319,11 +324,9 @@ impl VecEnv {
                 self.envs.len()
             )));
         }
-        let (os, na) = (self.obs_size, self.n_actions);
-        for (i, (e, snap)) in self.envs.iter_mut().zip(&s.envs).enumerate() {
-            e.restore(snap)?;
-            e.write_observation(&mut self.obs[i * os..(i + 1) * os]);
-            self.masks[i * na..(i + 1) * na].copy_from_slice(e.action_masks());
+        for (i, snap) in s.envs.iter().enumerate() {
+            self.envs[i].restore(snap)?;
+            self.load_state(i);
         }
         self.ep_reward.clone_from(&s.ep_reward);
         self.ep_len.clone_from(&s.ep_len);

@@ -309,13 +309,20 @@ pub fn read_run_config(run_dir: &Path) -> Result<TrainConfig> {
 }
 
 /// `cfg` with `ppo.grad_shards = "auto"` replaced by the count [`GradShards::resolve`] gives for
-/// `model` on this machine's threads (said on stderr when `tell`).
-pub fn with_shards_resolved(cfg: &TrainConfig, model: &ActorCritic, tell: bool) -> TrainConfig {
+/// `model` on this machine's threads (said on stderr when `tell`), and that count.
+pub fn with_shards_resolved(
+    cfg: &TrainConfig,
+    model: &ActorCritic,
+    tell: bool,
+) -> (TrainConfig, usize) {
     let mut c = cfg.clone();
+    let threads = rayon::current_num_threads();
+    let (macs, params) = (model.macs(), model.parameters());
+    let n = c
+        .ppo
+        .grad_shards
+        .resolve(c.ppo.batch_size, macs, params, threads);
     if c.ppo.grad_shards == GradShards::Auto {
-        let threads = rayon::current_num_threads();
-        let (macs, params) = (model.macs(), model.parameters());
-        let n = GradShards::Auto.resolve(c.ppo.batch_size, macs, params, threads);
         if tell {
             eprintln!(
                 "adr-train: grad_shards \"auto\" = {n} (minibatch {} rows × {:.2} MMAC per row \
@@ -326,7 +333,7 @@ pub fn with_shards_resolved(cfg: &TrainConfig, model: &ActorCritic, tell: bool) 
         }
         c.ppo.grad_shards = GradShards::Fixed(n);
     }
-    c
+    (c, n)
 }
 
 /// Write `cfg` as the resolved config of its run directory (`config.toml`, atomically).
@@ -361,12 +368,9 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let mut model = ActorCritic::new(&cfg.policy, cfg.env.n_debris, &mut rng, &ad)?;
     // `grad_shards = "auto"` becomes a count now, and the run's config.toml records the count
-    let resolved = with_shards_resolved(cfg, &model, opts.progress);
+    let (resolved, shards) = with_shards_resolved(cfg, &model, opts.progress);
     let cfg = &resolved;
     let p = &cfg.ppo;
-    let shards = p
-        .grad_shards
-        .resolve(p.batch_size, model.macs(), model.parameters(), 1);
     let run_dir: PathBuf = cfg.run_dir.clone();
     let (os, na, ne, ns) = (
         cfg.env.obs_size(),
