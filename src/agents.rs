@@ -104,6 +104,17 @@ fn parse_pair(planner: &str, item: &str) -> Result<(String, String)> {
     Ok((k.to_string(), v.trim().to_string()))
 }
 
+/// Parse planner specs written as one text each (`beam:width=4,top_k=4`, or several planners
+/// in one comma list, as `--planners` takes them): every text is split at its commas, then read
+/// as [`parse_planners`] reads the items.
+///
+/// # Errors
+/// As [`parse_planners`].
+pub fn parse_planner_texts<S: AsRef<str>>(texts: &[S]) -> Result<Vec<PlannerSpec>> {
+    let items: Vec<&str> = texts.iter().flat_map(|t| t.as_ref().split(',')).collect();
+    parse_planners(&items)
+}
+
 /// Parse planner items (already split at commas, as `--planners a,b` gives them) into specs.
 ///
 /// # Errors
@@ -690,5 +701,22 @@ mod tests {
         std::fs::write(&p, "[[planner]]\nwidth = 64\n").unwrap();
         let e = read_planners_file(&p).unwrap_err().to_string();
         assert!(e.contains("planners.toml") && e.contains("name"), "{e}");
+    }
+
+    /// One text with several parameters (a `[distill] expert`, a Python `planner=`) reads as
+    /// the CLI's comma-split items; a parameter of another planner stays an error naming it.
+    #[test]
+    fn planner_texts_split_at_commas() {
+        let specs =
+            parse_planner_texts(&["beam:width=4,top_k=4,policy=x/y", "puct:c=1.5"]).unwrap();
+        assert_eq!(
+            specs,
+            parse_planners(&["beam:width=4", "top_k=4", "policy=x/y", "puct:c=1.5"]).unwrap()
+        );
+        assert_eq!(specs[0].params.len(), 3);
+        let e = parse_planner_texts(&["top_k=4,beam"])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("top_k=4"), "{e}");
     }
 }

@@ -31,8 +31,8 @@ struct Cli {
     /// Delete what the run directory holds before a fresh run (else a non-empty one is refused).
     #[arg(long)]
     overwrite: bool,
-    /// Warm start PPO from this checkpoint's weights (a distilled one included); recorded as
-    /// the config's `[init]` section.
+    /// Warm start PPO or a distillation from this checkpoint's weights (a distilled one
+    /// included); recorded as the config's `[init]` section.
     #[arg(long, value_name = "CHECKPOINT")]
     init: Option<PathBuf>,
     /// With --init: `fresh` (default) or `carried` optimizer state.
@@ -260,7 +260,8 @@ fn run(cli: Cli) -> Result<()> {
                 cfg.run_dir.display()
             );
         }
-        let specs = adr::agents::parse_planners(&[dc.expert.as_str()]).context("distill.expert")?;
+        let specs =
+            adr::agents::parse_planner_texts(&[dc.expert.as_str()]).context("distill.expert")?;
         if specs.len() != 1 {
             bail!("distill.expert: one planner expected, got {}", specs.len());
         }

@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::EnvConfig;
 use crate::error::{Error, Result, write_atomic};
-use crate::ppo::config::{Activation, PolicyConfig, PolicyKind};
+use crate::ppo::config::{Activation, InitConfig, InitOptimizer, PolicyConfig, PolicyKind};
 use crate::ppo::model::ActorCritic;
 
 /// Format tag in `meta.json`.
@@ -299,6 +299,123 @@ pub fn load_model(dir: &Path, device: &Device) -> Result<(ActorCritic, Meta)> {
         ));
     }
     Ok((model, meta))
+}
+
+/// The Adam state saved at `path` into `optim`.
+///
+/// # Errors
+/// [`Error::Checkpoint`] naming `path` when it is missing or does not fit.
+pub fn load_optim(
+    optim: burn::optim::ModuleOptimizer,
+    path: &Path,
+) -> Result<burn::optim::ModuleOptimizer> {
+    optim.load(path).map_err(|e| ck_err(path, e.to_string()))
+}
+
+/// A warm start (`[init]`, `adr-train --init`): the weights of `init.checkpoint`, which must
+/// hold a network of `policy` on `n_debris` debris, and, when `init.optimizer` is `carried`,
+/// the path of its Adam state (checked to exist).
+///
+/// # Errors
+/// [`Error::Checkpoint`] naming the file: a checkpoint that does not load, another network
+/// shape, or a carried optimizer without `optim.bpk`.
+pub fn load_init(
+    init: &InitConfig,
+    policy: &PolicyConfig,
+    n_debris: usize,
+    device: &Device,
+) -> Result<(ActorCritic, Option<PathBuf>)> {
+    let dir = resolve(&init.checkpoint)?;
+    let (model, meta) = load_model(&dir, device)?;
+    if &meta.policy != policy || meta.env.n_debris != n_debris {
+        return Err(ck_err(
+            &dir.join("meta.json"),
+            format!(
+                "--init needs a network of this run's shape: the checkpoint has {:?} policy on \
+                 {} debris, the config {policy:?} on {n_debris}",
+                meta.policy, meta.env.n_debris
+            ),
+        ));
+    }
+    let optim = match init.optimizer {
+        InitOptimizer::Fresh => None,
+        InitOptimizer::Carried => {
+            let op = dir.join("optim.bpk");
+            if !op.is_file() {
+                return Err(ck_err(
+                    &op,
+                    "init.optimizer = \"carried\" needs the checkpoint's Adam state (a run's \
+                     latest/ has one; best/ and distilled checkpoints do not)",
+                ));
+            }
+            Some(op)
+        }
+    };
+    Ok((model, optim))
+}
+
+/// Write a resumable checkpoint into `dir` atomically: the weights and `meta` (as
+/// [`save_model`]), the Adam state (`optim.bpk`) and the trainer's `state` (`state.json`).
+///
+/// # Errors
+/// I/O errors naming the file.
+pub fn save_resumable<S: Serialize>(
+    dir: &Path,
+    model: &ActorCritic,
+    meta: &Meta,
+    optim: &burn::optim::ModuleOptimizer,
+    state: &S,
+) -> Result<()> {
+    write_dir(dir, |d| {
+        save_model(d, model, meta)?;
+        let op = d.join("optim.bpk");
+        optim.save(&op).map_err(|e| ck_err(&op, e.to_string()))?;
+        let text = serde_json::to_string(state).map_err(|e| Error::Other(e.to_string()))?;
+        write_atomic(&d.join("state.json"), text.as_bytes())
+    })
+}
+
+/// Read the resumable checkpoint [`save_resumable`] wrote into `dir`, checking that its network
+/// is of `policy` and its env `env` (those of the run resuming it): the weights, the Adam state
+/// loaded into `optim`, and the trainer state.
+///
+/// # Errors
+/// [`Error::Checkpoint`] naming the file: no checkpoint yet, one of another run, or a corrupt
+/// file.
+pub fn load_resumable<S: serde::de::DeserializeOwned>(
+    dir: &Path,
+    policy: &PolicyConfig,
+    env: &EnvConfig,
+    device: &Device,
+    optim: burn::optim::ModuleOptimizer,
+) -> Result<(ActorCritic, burn::optim::ModuleOptimizer, S)> {
+    if !dir.join("meta.json").is_file() {
+        return Err(ck_err(
+            dir,
+            "the run has no checkpoint to resume from yet (it stopped before its first one); \
+             start it again with --overwrite",
+        ));
+    }
+    let (model, meta) = load_model(dir, device)?;
+    if &meta.policy != policy || &meta.env != env {
+        return Err(ck_err(
+            &dir.join("meta.json"),
+            format!(
+                "its {} differs from the run's config.toml; the checkpoint belongs to another run",
+                if &meta.policy != policy {
+                    "policy"
+                } else {
+                    "env"
+                }
+            ),
+        ));
+    }
+    let optim = load_optim(optim, &dir.join("optim.bpk"))?;
+    let sp = dir.join("state.json");
+    let text = std::fs::read_to_string(&sp).map_err(|e| Error::io(&sp, e))?;
+    let state =
+        serde_json::from_str(&text).map_err(|e| ck_err(&sp, format!("corrupt state: {e}")))?;
+    Ok((model, optim, state))
 }
 
 /// Check a checkpoint of the old format ([`OLD_FORMAT`]: its weights load into the network

@@ -19,6 +19,17 @@ pub enum LrSchedule {
     Linear,
 }
 
+impl LrSchedule {
+    /// The learning rate when a fraction `progress_remaining` (1 at the start, 0 at the end) of
+    /// the run is left.
+    pub fn at(self, learning_rate: f64, progress_remaining: f64) -> f64 {
+        match self {
+            LrSchedule::Constant => learning_rate,
+            LrSchedule::Linear => learning_rate * progress_remaining,
+        }
+    }
+}
+
 /// Where a warm-started run's optimizer state comes from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "kebab-case")]

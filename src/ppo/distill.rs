@@ -27,15 +27,16 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::env::AdrEnv;
-use crate::error::{Error, Result, write_atomic};
+use crate::env::{AdrEnv, EnvConfig, Scenario};
+use crate::error::{Error, Result};
 use crate::planner::{Planner, PlannerFactory};
 use crate::ppo::checkpoint::{self, Meta};
 use crate::ppo::config::TrainConfig;
 use crate::ppo::dist::{argmax_row, masked_log_probs};
+use crate::ppo::metrics::{MetricsWriter, progress_message};
 use crate::ppo::model::ActorCritic;
 use crate::ppo::run_dir;
-use crate::ppo::train::{csv_row, evaluate_policy, forward_cpu, write_run_config};
+use crate::ppo::train::{evaluate_policy, forward_cpu, write_run_config};
 use crate::ppo::update::{clip_global_norm, param_ids};
 
 /// The `[distill]` section of a training config: when present, `adr-train` distils the expert
@@ -67,6 +68,10 @@ pub struct DistillConfig {
     /// index-dependent feature, so this is an exact symmetry, and it spares a flat MLP from
     /// learning the same rule once per debris slot.
     pub permute_debris: bool,
+    /// Missions the episodes are played on, in turn (episode k of a round on
+    /// `scenarios[k % len]`, the env's randomisation off); empty: every episode on the env
+    /// section as configured (its scenario, or its domain randomisation).
+    pub scenarios: Vec<Scenario>,
 }
 
 impl Default for DistillConfig {
@@ -82,6 +87,7 @@ impl Default for DistillConfig {
             vf_coef: 0.5,
             max_states: 200_000,
             permute_debris: true,
+            scenarios: Vec::new(),
         }
     }
 }
@@ -121,6 +127,24 @@ impl DistillConfig {
         }
         Ok(())
     }
+
+    /// The env config of each episode slot: `env` itself when `scenarios` is empty, else one
+    /// per scenario (its Δv and duration: no randomisation, no override).
+    pub fn env_configs(&self, env: &EnvConfig) -> Vec<EnvConfig> {
+        if self.scenarios.is_empty() {
+            return vec![env.clone()];
+        }
+        self.scenarios
+            .iter()
+            .map(|&scenario| EnvConfig {
+                scenario,
+                randomize: false,
+                dv_max_km_s: None,
+                duration_days: None,
+                ..env.clone()
+            })
+            .collect()
+    }
 }
 
 /// Labelled states, flat and row-major.
@@ -135,6 +159,23 @@ struct Dataset {
 impl Dataset {
     fn len(&self) -> usize {
         self.labels.len()
+    }
+
+    /// Append the labelled states of a round's episodes, each with the discounted (`gamma`)
+    /// return of its played trajectory from that state on.
+    fn append(&mut self, played: &Played, gamma: f32) {
+        for e in &played.episodes {
+            let mut ret = vec![0.0f32; e.rewards.len()];
+            let mut acc = 0.0f32;
+            for t in (0..e.rewards.len()).rev() {
+                acc = e.rewards[t] + gamma * acc;
+                ret[t] = acc;
+            }
+            self.obs.extend_from_slice(&e.obs);
+            self.masks.extend_from_slice(&e.masks);
+            self.labels.extend_from_slice(&e.labels);
+            self.returns.extend_from_slice(&ret);
+        }
     }
 
     /// Drop the oldest rows beyond `max`.
@@ -171,6 +212,12 @@ pub struct RoundLog {
 }
 
 impl RoundLog {
+    /// The fields the progress line shows, with their labels.
+    pub const PROGRESS: [(&'static str, &'static str); 2] = [
+        ("distill/agreement", "agreement"),
+        ("eval/visits_mean", "eval"),
+    ];
+
     /// Every logged figure with its `metrics.csv` column name, in column order (step, and the
     /// rollout and eval columns, named as PPO's so `adr-eval curves` reads both).
     pub fn fields(&self) -> [(&'static str, f64); 7] {
@@ -222,6 +269,189 @@ struct Episode {
     rewards: Vec<f32>,
 }
 
+/// A round's played episodes and their figures.
+struct Played {
+    episodes: Vec<Episode>,
+    /// States the expert labelled.
+    labelled: usize,
+    /// Fraction of those where the policy's argmax equalled the label.
+    agreement: f64,
+    /// Mean visits of the played episodes.
+    visits_mean: f64,
+}
+
+/// Play `n` episodes in lockstep (episode k on `envs[k % len]` with field seed `seed(k)`): at
+/// every state the expert labels its action, and the action played is the expert's with
+/// probability `p_expert`, else the policy's masked argmax. One batched forward pass of `model`
+/// per step on this thread; the expert's labels and the env steps run on all cores.
+fn collect_round(
+    model: &ActorCritic,
+    expert: &dyn PlannerFactory,
+    envs: &[EnvConfig],
+    n: usize,
+    seed: impl Fn(usize) -> u64,
+    p_expert: f64,
+    device: &burn::tensor::Device,
+) -> Result<Played> {
+    let (os, na) = (envs[0].obs_size(), envs[0].n_debris + 1);
+    let mut eps: Vec<Episode> = (0..n)
+        .map(|k| {
+            let seed = seed(k);
+            let mut planner = expert.build();
+            planner.begin_episode(seed);
+            Ok(Episode {
+                env: AdrEnv::new(envs[k % envs.len()].clone(), seed)?,
+                expert: planner,
+                rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5eed),
+                obs: Vec::new(),
+                masks: Vec::new(),
+                labels: Vec::new(),
+                rewards: Vec::new(),
+            })
+        })
+        .collect::<Result<_>>()?;
+    let (mut agree, mut labelled) = (0usize, 0usize);
+    loop {
+        let live: Vec<usize> = (0..eps.len()).filter(|&i| !eps[i].env.is_done()).collect();
+        if live.is_empty() {
+            break;
+        }
+        let mut obs = vec![0.0f32; live.len() * os];
+        for (j, &i) in live.iter().enumerate() {
+            eps[i].env.write_observation(&mut obs[j * os..(j + 1) * os]);
+        }
+        let (logits, _) = forward_cpu(model, &obs, live.len(), device);
+        let own: Vec<usize> = live
+            .iter()
+            .enumerate()
+            .map(|(j, &i)| argmax_row(&logits[j * na..(j + 1) * na], eps[i].env.action_masks()))
+            .collect();
+        let mut pos = vec![None; eps.len()];
+        for (j, &i) in live.iter().enumerate() {
+            pos[i] = Some(j);
+        }
+        let stats: Vec<(bool, bool)> = eps
+            .par_iter_mut()
+            .enumerate()
+            .filter_map(|(i, e)| pos[i].map(|j| (j, own[j], e)))
+            .map(|(j, own, e)| {
+                let o = &obs[j * os..(j + 1) * os];
+                let Some(label) = e.expert.act(&e.env) else {
+                    // no valid action: the env ends the episode on the next step
+                    e.env.step(own);
+                    return (false, false);
+                };
+                e.obs.extend_from_slice(o);
+                e.masks.extend_from_slice(e.env.action_masks());
+                e.labels.push(label as i64);
+                let play = if e.rng.random::<f64>() < p_expert {
+                    label
+                } else {
+                    own
+                };
+                let s = e.env.step(play);
+                e.rewards.push(s.reward as f32);
+                (true, own == label)
+            })
+            .collect();
+        for (l, a) in stats {
+            labelled += l as usize;
+            agree += a as usize;
+        }
+    }
+    let visits: f64 = eps.iter().map(|e| e.env.visited_count() as f64).sum();
+    Ok(Played {
+        visits_mean: visits / eps.len() as f64,
+        agreement: agree as f64 / labelled.max(1) as f64,
+        labelled,
+        episodes: eps,
+    })
+}
+
+/// `epochs` passes of minibatches over `data` (shuffled with `rng`; with `permute_debris`,
+/// every row's debris in a fresh random order): masked cross-entropy toward the label plus
+/// `vf_coef` × the value head's squared error against the return, gradients clipped as PPO's,
+/// Adam at the constant learning rate. Returns the model and the last epoch's mean
+/// cross-entropy and value loss.
+#[allow(clippy::too_many_arguments)]
+fn train_round(
+    mut model: ActorCritic,
+    optim: &mut burn::optim::ModuleOptimizer,
+    data: &Dataset,
+    dc: &DistillConfig,
+    cfg: &TrainConfig,
+    ids: &[(burn::module::ParamId, usize)],
+    rng: &mut ChaCha8Rng,
+    ad: &burn::tensor::Device,
+) -> (ActorCritic, f64, f64) {
+    let (os, na) = (cfg.env.obs_size(), cfg.env.n_debris + 1);
+    let n = data.len();
+    let mut idx: Vec<usize> = (0..n).collect();
+    let n_debris = cfg.env.n_debris;
+    let mut perm: Vec<usize> = (0..n_debris).collect();
+    let (mut ce_sum, mut vl_sum, mut batches) = (0.0f64, 0.0f64, 0usize);
+    for epoch in 0..dc.epochs {
+        idx.shuffle(rng);
+        let last = epoch + 1 == dc.epochs;
+        for chunk in idx.chunks(dc.batch_size) {
+            let b = chunk.len();
+            let mut o = Vec::with_capacity(b * os);
+            let mut m = Vec::with_capacity(b * na);
+            let mut l = Vec::with_capacity(b);
+            let mut r = Vec::with_capacity(b);
+            for &i in chunk {
+                let (obs, mask) = (
+                    &data.obs[i * os..(i + 1) * os],
+                    &data.masks[i * na..(i + 1) * na],
+                );
+                if dc.permute_debris {
+                    perm.shuffle(rng);
+                    permute_row(obs, mask, &perm, &mut o, &mut m);
+                    let lab = data.labels[i] as usize;
+                    l.push(if lab < n_debris {
+                        perm.iter().position(|&p| p == lab).expect("a permutation") as i64
+                    } else {
+                        lab as i64
+                    });
+                } else {
+                    o.extend_from_slice(obs);
+                    m.extend_from_slice(mask);
+                    l.push(data.labels[i]);
+                }
+                r.push(data.returns[i]);
+            }
+            let x = Tensor::<2>::from_data(TensorData::new(o, [b, os]), ad);
+            let valid = Tensor::<2, Bool>::from_data(TensorData::new(m, [b, na]), ad);
+            let labels = Tensor::<2, Int>::from_data(TensorData::new(l, [b, 1]), ad);
+            let ret = Tensor::<1>::from_data(TensorData::new(r, [b]), ad);
+            let (logits, values) = model.forward(x);
+            let lp = masked_log_probs(logits, valid)
+                .gather(1, labels)
+                .flatten::<1>(0, 1);
+            let ce = lp.mean().neg();
+            let vl = (values - ret).square().mean();
+            let total = ce.clone() + vl.clone().mul_scalar(dc.vf_coef as f32);
+            if last {
+                let v: Vec<f32> = Tensor::cat(vec![ce.clone().detach(), vl.clone().detach()], 0)
+                    .into_data()
+                    .try_to_vec()
+                    .unwrap_or_else(|_| vec![f32::NAN; 2]);
+                ce_sum += v[0] as f64;
+                vl_sum += v[1] as f64;
+                batches += 1;
+            }
+            let mut grads = GradientsParams::from_grads(total.backward(), &model);
+            clip_global_norm(&mut grads, ids, cfg.ppo.max_grad_norm);
+            model = optim.step(dc.learning_rate, model, grads);
+        }
+    }
+    (
+        model,
+        ce_sum / batches.max(1) as f64,
+        vl_sum / batches.max(1) as f64,
+    )
+}
+
 /// Distil `expert` into the network of `cfg` (which must have a `[distill]` section), writing
 /// `config.toml`, `latest/` and `best/` (weights and metadata, as PPO does) and `metrics.csv`
 /// into `cfg.run_dir` under the run-directory lock. `overwrite` as for PPO. When `stop` is set
@@ -230,7 +460,7 @@ struct Episode {
 ///
 /// # Errors
 /// An invalid config, an expert that cannot act on the env, a busy or non-empty run
-/// directory, I/O.
+/// directory, I/O. `[init]` starts the student from a checkpoint (as `--init` does for PPO).
 pub fn distill(
     cfg: &TrainConfig,
     expert: &dyn PlannerFactory,
@@ -244,29 +474,32 @@ pub fn distill(
         .clone()
         .ok_or_else(|| Error::config("distill", "the config has no [distill] section"))?;
     dc.validate()?;
-    if cfg.init.is_some() {
-        return Err(Error::config(
-            "init",
-            "a distillation starts from a fresh network; [init] (--init) is for PPO",
-        ));
-    }
     expert.check(&cfg.env)?;
+    let envs = dc.env_configs(&cfg.env);
+    for e in &envs {
+        expert.check(e)?;
+    }
     let device = crate::ppo::device(cfg.backend)?;
     let ad = device.clone().autodiff();
     let run_dir: PathBuf = cfg.run_dir.clone();
     let _lock = run_dir::RunLock::acquire(&run_dir)?;
     run_dir::check_fresh(&run_dir, overwrite)?;
     write_run_config(cfg)?;
-    let csv_path = run_dir.join("metrics.csv");
-    let columns = RoundLog::default().fields().map(|(name, _)| name);
-    let mut csv = format!("{}\n", columns.join(","));
-    write_atomic(&csv_path, csv.as_bytes())?;
+    let mut metrics = MetricsWriter::open(&run_dir, &RoundLog::default().fields().map(|(n, _)| n))?;
 
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let mut model = ActorCritic::new(&cfg.policy, cfg.env.n_debris, &mut rng, &ad)?;
     let mut optim = AdamConfig::new()
         .with_epsilon(cfg.ppo.adam_eps as f32)
         .init();
+    if let Some(init) = &cfg.init {
+        // warm start, as for PPO: the student begins as a compatible checkpoint
+        let (m, op) = checkpoint::load_init(init, &cfg.policy, cfg.env.n_debris, &ad)?;
+        model = m;
+        if let Some(op) = op {
+            optim = checkpoint::load_optim(optim, &op)?;
+        }
+    }
     let ids = param_ids(&model);
     let (os, na) = (cfg.env.obs_size(), cfg.env.n_debris + 1);
     let gamma = cfg.ppo.gamma as f32;
@@ -285,163 +518,34 @@ pub fn distill(
     });
     for round in 0..dc.rounds {
         // 1. collect: lockstep episodes, batched policy, parallel expert labels and steps
-        let p_expert = dc.beta.powi(round as i32);
-        let infer = model.valid();
-        let mut eps: Vec<Episode> = (0..dc.episodes)
-            .map(|k| {
-                // training fields: a seed stream of their own, disjoint from the test cases
-                // (1000 + k) and the held-out evaluation fields (2^40 + k)
-                let seed = (1u64 << 41)
-                    .wrapping_add(cfg.seed.wrapping_mul(1 << 24))
-                    .wrapping_add((round * dc.episodes + k) as u64);
-                let mut planner = expert.build();
-                planner.begin_episode(seed);
-                Ok(Episode {
-                    env: AdrEnv::new(cfg.env.clone(), seed)?,
-                    expert: planner,
-                    rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5eed),
-                    obs: Vec::new(),
-                    masks: Vec::new(),
-                    labels: Vec::new(),
-                    rewards: Vec::new(),
-                })
-            })
-            .collect::<Result<_>>()?;
-        let (mut agree, mut labelled) = (0usize, 0usize);
-        loop {
-            let live: Vec<usize> = (0..eps.len()).filter(|&i| !eps[i].env.is_done()).collect();
-            if live.is_empty() {
-                break;
-            }
-            let mut obs = vec![0.0f32; live.len() * os];
-            for (j, &i) in live.iter().enumerate() {
-                eps[i].env.write_observation(&mut obs[j * os..(j + 1) * os]);
-            }
-            let (logits, _) = forward_cpu(&infer, &obs, live.len(), &device);
-            let own: Vec<usize> = live
-                .iter()
-                .enumerate()
-                .map(|(j, &i)| argmax_row(&logits[j * na..(j + 1) * na], eps[i].env.action_masks()))
-                .collect();
-            let mut pos = vec![None; eps.len()];
-            for (j, &i) in live.iter().enumerate() {
-                pos[i] = Some(j);
-            }
-            let stats: Vec<(bool, bool)> = eps
-                .par_iter_mut()
-                .enumerate()
-                .filter_map(|(i, e)| pos[i].map(|j| (j, own[j], e)))
-                .map(|(j, own, e)| {
-                    let o = &obs[j * os..(j + 1) * os];
-                    let Some(label) = e.expert.act(&e.env) else {
-                        // no valid action: the env ends the episode on the next step
-                        e.env.step(own);
-                        return (false, false);
-                    };
-                    e.obs.extend_from_slice(o);
-                    e.masks.extend_from_slice(e.env.action_masks());
-                    e.labels.push(label as i64);
-                    let play = if e.rng.random::<f64>() < p_expert {
-                        label
-                    } else {
-                        own
-                    };
-                    let s = e.env.step(play);
-                    e.rewards.push(s.reward as f32);
-                    (true, own == label)
-                })
-                .collect();
-            for (l, a) in stats {
-                labelled += l as usize;
-                agree += a as usize;
-            }
-        }
-        let mut visits = 0.0;
-        for e in &eps {
-            visits += e.env.visited_count() as f64;
-            // discounted return from each labelled state of the played trajectory
-            let mut ret = vec![0.0f32; e.rewards.len()];
-            let mut acc = 0.0f32;
-            for t in (0..e.rewards.len()).rev() {
-                acc = e.rewards[t] + gamma * acc;
-                ret[t] = acc;
-            }
-            data.obs.extend_from_slice(&e.obs);
-            data.masks.extend_from_slice(&e.masks);
-            data.labels.extend_from_slice(&e.labels);
-            data.returns.extend_from_slice(&ret);
-        }
+        let seeds = |k: usize| {
+            // training fields: a seed stream of their own, disjoint from the test cases
+            // (1000 + k) and the held-out evaluation fields (2^40 + k)
+            (1u64 << 41)
+                .wrapping_add(cfg.seed.wrapping_mul(1 << 24))
+                .wrapping_add((round * dc.episodes + k) as u64)
+        };
+        let played = collect_round(
+            &model.valid(),
+            expert,
+            &envs,
+            dc.episodes,
+            seeds,
+            dc.beta.powi(round as i32),
+            &device,
+        )?;
+        data.append(&played, gamma);
         data.keep_last(dc.max_states, os, na);
-
         // 2. train on the aggregated dataset
-        let n = data.len();
-        let mut idx: Vec<usize> = (0..n).collect();
-        let n_debris = cfg.env.n_debris;
-        let mut perm: Vec<usize> = (0..n_debris).collect();
-        let (mut ce_sum, mut vl_sum, mut batches) = (0.0f64, 0.0f64, 0usize);
-        for epoch in 0..dc.epochs {
-            idx.shuffle(&mut rng);
-            let last = epoch + 1 == dc.epochs;
-            for chunk in idx.chunks(dc.batch_size) {
-                let b = chunk.len();
-                let mut o = Vec::with_capacity(b * os);
-                let mut m = Vec::with_capacity(b * na);
-                let mut l = Vec::with_capacity(b);
-                let mut r = Vec::with_capacity(b);
-                for &i in chunk {
-                    let (obs, mask) = (
-                        &data.obs[i * os..(i + 1) * os],
-                        &data.masks[i * na..(i + 1) * na],
-                    );
-                    if dc.permute_debris {
-                        perm.shuffle(&mut rng);
-                        permute_row(obs, mask, &perm, &mut o, &mut m);
-                        let lab = data.labels[i] as usize;
-                        l.push(if lab < n_debris {
-                            perm.iter().position(|&p| p == lab).expect("a permutation") as i64
-                        } else {
-                            lab as i64
-                        });
-                    } else {
-                        o.extend_from_slice(obs);
-                        m.extend_from_slice(mask);
-                        l.push(data.labels[i]);
-                    }
-                    r.push(data.returns[i]);
-                }
-                let x = Tensor::<2>::from_data(TensorData::new(o, [b, os]), &ad);
-                let valid = Tensor::<2, Bool>::from_data(TensorData::new(m, [b, na]), &ad);
-                let labels = Tensor::<2, Int>::from_data(TensorData::new(l, [b, 1]), &ad);
-                let ret = Tensor::<1>::from_data(TensorData::new(r, [b]), &ad);
-                let (logits, values) = model.forward(x);
-                let lp = masked_log_probs(logits, valid)
-                    .gather(1, labels)
-                    .flatten::<1>(0, 1);
-                let ce = lp.mean().neg();
-                let vl = (values - ret).square().mean();
-                let total = ce.clone() + vl.clone().mul_scalar(dc.vf_coef as f32);
-                if last {
-                    let v: Vec<f32> =
-                        Tensor::cat(vec![ce.clone().detach(), vl.clone().detach()], 0)
-                            .into_data()
-                            .try_to_vec()
-                            .unwrap_or_else(|_| vec![f32::NAN; 2]);
-                    ce_sum += v[0] as f64;
-                    vl_sum += v[1] as f64;
-                    batches += 1;
-                }
-                let mut grads = GradientsParams::from_grads(total.backward(), &model);
-                clip_global_norm(&mut grads, &ids, cfg.ppo.max_grad_norm);
-                model = optim.step(dc.learning_rate, model, grads);
-            }
-        }
+        let (m, ce, vl) = train_round(model, &mut optim, &data, &dc, cfg, &ids, &mut rng, &ad);
+        model = m;
         if model.first_non_finite().is_some() {
             return Err(Error::NonFinite {
                 step: round as u64,
                 message: "a network parameter is NaN or infinite".into(),
             });
         }
-
+        let n = data.len();
         // 3. evaluate, log, checkpoint
         let valid_model = model.valid();
         let ev = evaluate_policy(
@@ -453,16 +557,15 @@ pub fn distill(
         );
         let log = RoundLog {
             round: round + 1,
-            step: logs.last().map_or(0, |l: &RoundLog| l.step) + labelled as u64,
-            visits_mean: visits / eps.len() as f64,
-            agreement: agree as f64 / labelled.max(1) as f64,
-            ce_loss: ce_sum / batches.max(1) as f64,
-            value_loss: vl_sum / batches.max(1) as f64,
+            step: logs.last().map_or(0, |l: &RoundLog| l.step) + played.labelled as u64,
+            visits_mean: played.visits_mean,
+            agreement: played.agreement,
+            ce_loss: ce,
+            value_loss: vl,
             eval_visits_mean: ev,
         };
-        csv.push_str(&csv_row(&log.fields()));
-        csv.push('\n');
-        write_atomic(&csv_path, csv.as_bytes())?;
+        let fields = log.fields();
+        metrics.write(&fields)?;
         let meta = Meta::new(cfg.env.clone(), cfg.policy.clone(), log.step, Some(ev));
         checkpoint::write_dir(&run_dir.join("latest"), |d| {
             checkpoint::save_model(d, &valid_model, &meta)
@@ -476,8 +579,8 @@ pub fn distill(
         if let Some(b) = &bar {
             b.inc(1);
             b.set_message(format!(
-                "states {} agreement {:.2} eval {:.2}",
-                n, log.agreement, ev
+                "states {n} {}",
+                progress_message(&fields, &RoundLog::PROGRESS)
             ));
         }
         logs.push(log);
@@ -499,6 +602,27 @@ pub fn distill(
 mod tests {
     use super::*;
     use crate::env::{AdrEnv, EnvConfig};
+
+    /// With `scenarios`, one env config per mission (randomisation off); without, the env
+    /// section itself.
+    #[test]
+    fn episode_envs_follow_the_listed_scenarios() {
+        let env = EnvConfig {
+            randomize: true,
+            ..Default::default()
+        };
+        let mut dc = DistillConfig::default();
+        assert_eq!(dc.env_configs(&env), vec![env.clone()]);
+        dc.scenarios = vec![Scenario::ReducedTime, Scenario::ReducedFuel];
+        let got = dc.env_configs(&env);
+        assert_eq!(got.len(), 2);
+        assert_eq!(got[0].mission(), Scenario::ReducedTime.mission());
+        assert_eq!(got[1].mission(), Scenario::ReducedFuel.mission());
+        assert!(
+            got.iter()
+                .all(|c| !c.randomize && c.n_debris == env.n_debris)
+        );
+    }
 
     /// A permuted state is the state of the permuted field: stepping debris `perm[j]` in the
     /// original equals what row `j` of the permuted observation shows (same row, same mask bit).

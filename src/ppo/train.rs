@@ -1,7 +1,6 @@
 //! The training loop: anneal LR, collect, GAE, epochs over shuffled
 //! minibatches, KL early stop, log, checkpoint, evaluate.
 
-use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -11,21 +10,19 @@ use burn::module::Module;
 use burn::optim::AdamConfig;
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::SeedableRng;
-use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::env::{AdrEnv, DebrisField, RngState, Scenario, VecEnv, VecEnvSnapshot, case_seed};
 use crate::error::{Error, Result, write_atomic};
 use crate::ppo::checkpoint::{self, Meta};
-use crate::ppo::config::{EVAL_SEED_BASE, GradShards, LrSchedule, TrainConfig};
-use crate::ppo::dist::{argmax_row, sample_row};
-use crate::ppo::gae::compute_gae;
+use crate::ppo::config::{EVAL_SEED_BASE, GradShards, TrainConfig};
+use crate::ppo::dist::argmax_row;
+use crate::ppo::metrics::{MetricsWriter, progress_message};
 use crate::ppo::model::ActorCritic;
+use crate::ppo::rollout::{EpisodeWindow, RolloutBuffer};
 use crate::ppo::run_dir;
-use crate::ppo::update::{
-    LossStats, Minibatch, clip_global_norm, normalize, param_ids, sharded_grads,
-};
+use crate::ppo::update::{UpdateStats, param_ids, ppo_update};
 
 /// Trainer state saved in `latest/state.json` for exact resumption.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -50,6 +47,24 @@ pub struct TrainerState {
     pub last_checkpoint_step: u64,
     /// Step of the last evaluation.
     pub last_eval_step: u64,
+}
+
+impl TrainerState {
+    /// The state of a run that has not started: step 0, `rng` and `venv` as they are.
+    pub fn fresh(rng: &ChaCha8Rng, venv: &VecEnv) -> Self {
+        TrainerState {
+            global_step: 0,
+            iteration: 0,
+            rng: RngState::capture(rng),
+            venv: venv.snapshot(),
+            ep_rewards: vec![],
+            ep_lengths: vec![],
+            ep_visits: vec![],
+            best_eval: None,
+            last_checkpoint_step: 0,
+            last_eval_step: 0,
+        }
+    }
 }
 
 /// One iteration's metrics (SB3's names).
@@ -115,22 +130,43 @@ impl IterationLog {
     pub fn columns() -> [&'static str; 14] {
         IterationLog::default().fields().map(|(name, _)| name)
     }
-}
 
-/// One `metrics.csv` row of `fields`' values, comma-separated; NaN (not measured) is an empty
-/// cell.
-pub(crate) fn csv_row(fields: &[(&str, f64)]) -> String {
-    fields
-        .iter()
-        .map(|(_, v)| {
-            if v.is_nan() {
-                String::new()
-            } else {
-                v.to_string()
-            }
-        })
-        .collect::<Vec<_>>()
-        .join(",")
+    /// The fields the progress line shows, with their labels.
+    pub const PROGRESS: [(&'static str, &'static str); 2] = [
+        ("rollout/visits_mean", "visits"),
+        ("eval/visits_mean", "eval"),
+    ];
+
+    /// The log of the iteration that ended at `step` (not evaluated): the episode window's
+    /// means, the update's statistics, the rollout's explained variance, the learning rate, and
+    /// the steps per second since `started`.
+    pub fn new(
+        step: u64,
+        episodes: &EpisodeWindow,
+        upd: &UpdateStats,
+        buf: &RolloutBuffer,
+        learning_rate: f64,
+        started: Instant,
+    ) -> Self {
+        let (ep_rew_mean, ep_len_mean, visits_mean) = episodes.means();
+        let m = &upd.mean;
+        IterationLog {
+            step,
+            ep_rew_mean,
+            ep_len_mean,
+            visits_mean,
+            eval_visits_mean: None,
+            approx_kl: upd.approx_kl,
+            clip_fraction: m.clip_fraction,
+            entropy_loss: m.entropy_loss,
+            policy_gradient_loss: m.policy_gradient_loss,
+            value_loss: m.value_loss,
+            explained_variance: explained_variance(&buf.values, &buf.returns),
+            learning_rate,
+            loss: m.loss,
+            fps: buf.len() as f64 / started.elapsed().as_secs_f64(),
+        }
+    }
 }
 
 /// Options of a training call beside the config.
@@ -171,34 +207,6 @@ pub struct TrainSummary {
     pub best_eval: Option<f64>,
     /// The final network.
     pub model: ActorCritic,
-}
-
-struct Buffer {
-    obs: Vec<f32>,
-    actions: Vec<i64>,
-    masks: Vec<bool>,
-    log_probs: Vec<f32>,
-    values: Vec<f32>,
-    rewards: Vec<f32>,
-    starts: Vec<bool>,
-    adv: Vec<f32>,
-    ret: Vec<f32>,
-}
-
-impl Buffer {
-    fn new(n: usize, os: usize, na: usize) -> Self {
-        Buffer {
-            obs: vec![0.0; n * os],
-            actions: vec![0; n],
-            masks: vec![false; n * na],
-            log_probs: vec![0.0; n],
-            values: vec![0.0; n],
-            rewards: vec![0.0; n],
-            starts: vec![false; n],
-            adv: vec![0.0; n],
-            ret: vec![0.0; n],
-        }
-    }
 }
 
 /// One forward pass of the non-autodiff `model` on `rows` observations: (logits, values).
@@ -265,15 +273,6 @@ pub fn evaluate_policy(
         count += episodes;
     }
     total / count as f64
-}
-
-fn mean(v: impl ExactSizeIterator<Item = f64>) -> f64 {
-    let n = v.len();
-    if n == 0 {
-        f64::NAN
-    } else {
-        v.sum::<f64>() / n as f64
-    }
 }
 
 fn explained_variance(pred: &[f32], target: &[f32]) -> f64 {
@@ -345,18 +344,11 @@ pub fn write_run_config(cfg: &TrainConfig) -> Result<()> {
     write_atomic(&cfg.run_dir.join("config.toml"), text.as_bytes())
 }
 
-/// The Adam state saved at `path` into `optim`.
-fn load_optim(
-    optim: burn::optim::ModuleOptimizer,
-    path: &Path,
-) -> Result<burn::optim::ModuleOptimizer> {
-    optim.load(path).map_err(|e| Error::Checkpoint {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })
-}
-
-/// Train (or resume) the run of `cfg`.
+/// Train (or resume) the run of `cfg`: the loop of sb3-contrib's `ppo_mask.py`, one named step
+/// per line. Per iteration: the learning rate of the schedule, a rollout
+/// ([`RolloutBuffer::collect`]), the update ([`ppo_update`]), the logged table
+/// ([`IterationLog`]), a held-out evaluation when due (a new best is written to `best/`), and a
+/// resumable checkpoint in `latest/` when due ([`checkpoint::save_resumable`]).
 ///
 /// # Errors
 /// Invalid config, I/O, a corrupt checkpoint on resume, or [`Error::NonFinite`] when the loss or
@@ -372,26 +364,9 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
     let cfg = &resolved;
     let p = &cfg.ppo;
     let run_dir: PathBuf = cfg.run_dir.clone();
-    let (os, na, ne, ns) = (
-        cfg.env.obs_size(),
-        cfg.env.n_debris + 1,
-        p.n_envs,
-        p.n_steps,
-    );
     let mut optim = AdamConfig::new().with_epsilon(p.adam_eps as f32).init();
-    let mut venv = VecEnv::new(&cfg.env, ne, cfg.seed.wrapping_add(1))?;
-    let mut state = TrainerState {
-        global_step: 0,
-        iteration: 0,
-        rng: RngState::capture(&rng),
-        venv: venv.snapshot(),
-        ep_rewards: vec![],
-        ep_lengths: vec![],
-        ep_visits: vec![],
-        best_eval: None,
-        last_checkpoint_step: 0,
-        last_eval_step: 0,
-    };
+    let mut venv = VecEnv::new(&cfg.env, p.n_envs, cfg.seed.wrapping_add(1))?;
+    let mut state = TrainerState::fresh(&rng, &venv);
     // held until this call returns: a second trainer on the directory is refused
     let _lock = if opts.dry {
         None
@@ -401,38 +376,8 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
     if opts.resume {
         let run_cfg = read_run_config(&run_dir)?;
         run_dir::check_resume(&run_cfg, cfg)?;
-        let dir = run_dir.join("latest");
-        if !dir.join("meta.json").is_file() {
-            return Err(Error::Checkpoint {
-                path: dir,
-                message: "the run has no checkpoint to resume from yet (it stopped before its \
-                          first one); start it again with --overwrite"
-                    .into(),
-            });
-        }
-        let (m, meta) = checkpoint::load_model(&dir, &ad)?;
-        if meta.policy != cfg.policy || meta.env != cfg.env {
-            return Err(Error::Checkpoint {
-                path: dir.join("meta.json"),
-                message: format!(
-                    "its {} differs from the run's config.toml; the checkpoint belongs to \
-                     another run",
-                    if meta.policy != cfg.policy {
-                        "policy"
-                    } else {
-                        "env"
-                    }
-                ),
-            });
-        }
-        model = m;
-        optim = load_optim(optim, &dir.join("optim.bpk"))?;
-        let sp = dir.join("state.json");
-        let text = std::fs::read_to_string(&sp).map_err(|e| Error::io(&sp, e))?;
-        state = serde_json::from_str(&text).map_err(|e| Error::Checkpoint {
-            path: sp.clone(),
-            message: format!("corrupt state: {e}"),
-        })?;
+        (model, optim, state) =
+            checkpoint::load_resumable(&run_dir.join("latest"), &cfg.policy, &cfg.env, &ad, optim)?;
         rng = state.rng.restore()?;
         venv.restore(&state.venv)?;
         run_dir::repair_for_resume(&run_dir, state.global_step, &IterationLog::columns())?;
@@ -441,30 +386,10 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
         }
     } else if let Some(init) = &cfg.init {
         // warm start: the weights (and optionally the Adam state) of a compatible checkpoint
-        let dir = checkpoint::resolve(&init.checkpoint)?;
-        let (m, meta) = checkpoint::load_model(&dir, &ad)?;
-        if meta.policy != cfg.policy || meta.env.n_debris != cfg.env.n_debris {
-            return Err(Error::Checkpoint {
-                path: dir.join("meta.json"),
-                message: format!(
-                    "--init needs a network of this run's shape: the checkpoint has {:?} policy \
-                     on {} debris, the config {:?} on {}",
-                    meta.policy, meta.env.n_debris, cfg.policy, cfg.env.n_debris
-                ),
-            });
-        }
+        let (m, op) = checkpoint::load_init(init, &cfg.policy, cfg.env.n_debris, &ad)?;
         model = m;
-        if init.optimizer == crate::ppo::config::InitOptimizer::Carried {
-            let op = dir.join("optim.bpk");
-            if !op.is_file() {
-                return Err(Error::Checkpoint {
-                    path: op,
-                    message: "init.optimizer = \"carried\" needs the checkpoint's Adam state \
-                              (a run's latest/ has one; best/ and distilled checkpoints do not)"
-                        .into(),
-                });
-            }
-            optim = load_optim(optim, &op)?;
+        if let Some(op) = op {
+            optim = checkpoint::load_optim(optim, &op)?;
         }
     }
     if !opts.resume && !opts.dry {
@@ -472,224 +397,74 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
         write_run_config(cfg)?;
     }
     let ids = param_ids(&model);
-    let mut ep_r: VecDeque<f64> = state.ep_rewards.iter().copied().collect();
-    let mut ep_l: VecDeque<usize> = state.ep_lengths.iter().copied().collect();
-    let mut ep_v: VecDeque<usize> = state.ep_visits.iter().copied().collect();
-    let mut tb =
-        (!opts.dry).then(|| tensorboard_rs::summary_writer::SummaryWriter::new(run_dir.join("tb")));
-    let csv_path = run_dir.join("metrics.csv");
-    if !opts.dry && !csv_path.exists() {
-        write_atomic(
-            &csv_path,
-            format!("{}\n", IterationLog::columns().join(",")).as_bytes(),
-        )?;
-    }
-    let bar = if opts.progress {
-        let b = indicatif::ProgressBar::new(cfg.total_steps);
-        b.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{bar:40} {pos}/{len} steps {per_sec} [{elapsed_precise} < {eta_precise}] {msg}",
-            )
-            .expect("template"),
-        );
-        b.set_position(state.global_step);
-        Some(b)
-    } else {
+    let mut episodes =
+        EpisodeWindow::from_parts(&state.ep_rewards, &state.ep_lengths, &state.ep_visits);
+    let mut metrics = if opts.dry {
         None
+    } else {
+        Some(MetricsWriter::open(&run_dir, &IterationLog::columns())?)
     };
-    let save_latest = |model: &ActorCritic,
-                       optim: &burn::optim::ModuleOptimizer,
-                       st: &TrainerState|
-     -> Result<()> {
-        checkpoint::write_dir(&run_dir.join("latest"), |d| {
-            checkpoint::save_model(d, model, &meta_of(cfg, st.global_step, st.best_eval))?;
-            let op = d.join("optim.bpk");
-            optim.save(&op).map_err(|e| Error::Checkpoint {
-                path: op.clone(),
-                message: e.to_string(),
-            })?;
-            let text = serde_json::to_string(st).map_err(|e| Error::Other(e.to_string()))?;
-            write_atomic(&d.join("state.json"), text.as_bytes())
-        })
-    };
-
+    let bar = opts
+        .progress
+        .then(|| progress_bar(cfg.total_steps, state.global_step));
     let n = derived.rollout_size;
-    let mut buf = Buffer::new(n, os, na);
-    let mut last_starts = vec![true; ne];
+    let mut buf = RolloutBuffer::new(
+        p.n_envs,
+        p.n_steps,
+        cfg.env.obs_size(),
+        cfg.env.n_debris + 1,
+    );
     if opts.resume {
-        // episode-start flags at the rollout boundary: env at step 0 of its episode
-        for (i, e) in venv.envs().iter().enumerate() {
-            last_starts[i] = e.steps() == 0;
-        }
+        buf.sync_starts(&venv);
     }
     let t_call = Instant::now();
     let (mut t_roll, mut t_upd) = (0.0f64, 0.0f64);
     let mut grad_steps = 0u64;
     let mut last = IterationLog::default();
     let mut iters_this_call = 0u64;
-    while state.global_step < cfg.total_steps {
-        if opts.max_iterations.is_some_and(|m| iters_this_call >= m) {
-            break;
-        }
+    while state.global_step < cfg.total_steps
+        && opts.max_iterations.is_none_or(|m| iters_this_call < m)
+    {
         let t_iter = Instant::now();
         // 1. learning rate
-        let progress_remaining = 1.0 - state.global_step as f64 / cfg.total_steps as f64;
-        let lr = match p.lr_schedule {
-            LrSchedule::Constant => p.learning_rate,
-            LrSchedule::Linear => p.learning_rate * progress_remaining,
-        };
+        let lr = p.lr_schedule.at(
+            p.learning_rate,
+            1.0 - state.global_step as f64 / cfg.total_steps as f64,
+        );
         // 2. collect a rollout with the non-autodiff copy
         let t0 = Instant::now();
-        let infer = model.valid();
-        for s in 0..ns {
-            let (logits, values) = forward_cpu(&infer, &venv.obs, ne, &device);
-            let base = s * ne;
-            buf.obs[base * os..(base + ne) * os].copy_from_slice(&venv.obs);
-            buf.masks[base * na..(base + ne) * na].copy_from_slice(&venv.masks);
-            let mut actions = vec![0usize; ne];
-            for e in 0..ne {
-                let (a, lp) = sample_row(
-                    &logits[e * na..(e + 1) * na],
-                    &venv.masks[e * na..(e + 1) * na],
-                    &mut rng,
-                );
-                actions[e] = a;
-                buf.actions[base + e] = a as i64;
-                buf.log_probs[base + e] = lp;
-                buf.values[base + e] = values[e];
-                buf.starts[base + e] = last_starts[e];
-            }
-            venv.step(&actions);
-            // bootstrap truncated episodes with γ·V(final observation)
-            let trunc: Vec<usize> = (0..ne)
-                .filter(|&e| venv.truncated[e] && !venv.terminated[e])
-                .collect();
-            let mut trunc_v = vec![0.0f32; ne];
-            if !trunc.is_empty() {
-                let fo: Vec<f32> = trunc
-                    .iter()
-                    .flat_map(|&e| venv.final_obs[e * os..(e + 1) * os].iter().copied())
-                    .collect();
-                let (_, v) = forward_cpu(&infer, &fo, trunc.len(), &device);
-                for (j, &e) in trunc.iter().enumerate() {
-                    trunc_v[e] = v[j];
-                }
-            }
-            for e in 0..ne {
-                buf.rewards[base + e] = venv.rewards[e]
-                    + if venv.truncated[e] {
-                        p.gamma as f32 * trunc_v[e]
-                    } else {
-                        0.0
-                    };
-                last_starts[e] = venv.terminated[e] || venv.truncated[e];
-            }
-            for st in venv.drain_finished() {
-                ep_r.push_back(st.reward);
-                ep_l.push_back(st.length);
-                ep_v.push_back(st.visits);
-                if ep_r.len() > 100 {
-                    ep_r.pop_front();
-                    ep_l.pop_front();
-                    ep_v.pop_front();
-                }
-            }
-        }
-        let (_, last_values) = forward_cpu(&infer, &venv.obs, ne, &device);
-        compute_gae(
-            &buf.rewards,
-            &buf.values,
-            &buf.starts,
-            &last_values,
-            &last_starts,
-            ne,
-            p.gamma as f32,
-            p.gae_lambda as f32,
-            &mut buf.adv,
-            &mut buf.ret,
+        let gl = (p.gamma as f32, p.gae_lambda as f32);
+        buf.collect(
+            &mut venv,
+            &model.valid(),
+            &mut rng,
+            gl,
+            &device,
+            &mut episodes,
         );
         state.global_step += n as u64;
         t_roll += t0.elapsed().as_secs_f64();
-
         // 3. update: epochs over shuffled minibatches
         let t1 = Instant::now();
-        let mut stats_sum = LossStats::default();
-        let mut n_stats = 0usize;
-        let mut kls = Vec::new();
-        let mut idx: Vec<usize> = (0..n).collect();
-        'epochs: for _ in 0..p.n_epochs {
-            idx.shuffle(&mut rng);
-            for chunk in idx.chunks(p.batch_size) {
-                let mut mb = Minibatch {
-                    obs: Vec::with_capacity(chunk.len() * os),
-                    actions: Vec::with_capacity(chunk.len()),
-                    masks: Vec::with_capacity(chunk.len() * na),
-                    old_log_probs: Vec::with_capacity(chunk.len()),
-                    old_values: Vec::with_capacity(chunk.len()),
-                    advantages: Vec::with_capacity(chunk.len()),
-                    returns: Vec::with_capacity(chunk.len()),
-                };
-                for &i in chunk {
-                    mb.obs.extend_from_slice(&buf.obs[i * os..(i + 1) * os]);
-                    mb.masks.extend_from_slice(&buf.masks[i * na..(i + 1) * na]);
-                    mb.actions.push(buf.actions[i]);
-                    mb.old_log_probs.push(buf.log_probs[i]);
-                    mb.old_values.push(buf.values[i]);
-                    mb.advantages.push(buf.adv[i]);
-                    mb.returns.push(buf.ret[i]);
-                }
-                if p.normalize_advantage && mb.len() > 1 {
-                    normalize(&mut mb.advantages);
-                }
-                let (st, mut gp) = sharded_grads(&model, &mb, shards, &ids, p, p.clip_range, &ad);
-                if !st.loss.is_finite() {
-                    return Err(Error::NonFinite {
-                        step: state.global_step,
-                        message: format!("loss = {}", st.loss),
-                    });
-                }
-                kls.push(st.approx_kl);
-                if let Some(tk) = p.target_kl
-                    && st.approx_kl > 1.5 * tk
-                {
-                    break 'epochs;
-                }
-                clip_global_norm(&mut gp, &ids, p.max_grad_norm);
-                model = optim.step(lr, model, gp);
-                grad_steps += 1;
-                stats_sum.add_scaled(&st, 1.0);
-                n_stats += 1;
-            }
-        }
-        if model.first_non_finite().is_some() {
-            return Err(Error::NonFinite {
-                step: state.global_step,
-                message: "a network parameter is NaN or infinite".into(),
-            });
-        }
+        let upd;
+        (model, upd) = ppo_update(
+            model,
+            &mut optim,
+            &buf,
+            &mut rng,
+            (p, shards, lr),
+            &ids,
+            &ad,
+            state.global_step,
+        )?;
+        grad_steps += upd.gradient_steps;
         t_upd += t1.elapsed().as_secs_f64();
         state.iteration += 1;
         iters_this_call += 1;
-
         // 4. log
-        let k = n_stats.max(1) as f64;
-        last = IterationLog {
-            step: state.global_step,
-            ep_rew_mean: mean(ep_r.iter().copied()),
-            ep_len_mean: mean(ep_l.iter().map(|&x| x as f64)),
-            visits_mean: mean(ep_v.iter().map(|&x| x as f64)),
-            eval_visits_mean: None,
-            approx_kl: kls.iter().sum::<f64>() / kls.len().max(1) as f64,
-            clip_fraction: stats_sum.clip_fraction / k,
-            entropy_loss: stats_sum.entropy_loss / k,
-            policy_gradient_loss: stats_sum.policy_gradient_loss / k,
-            value_loss: stats_sum.value_loss / k,
-            explained_variance: explained_variance(&buf.values, &buf.ret),
-            learning_rate: lr,
-            loss: stats_sum.loss / k,
-            fps: n as f64 / t_iter.elapsed().as_secs_f64(),
-        };
+        last = IterationLog::new(state.global_step, &episodes, &upd, &buf, lr, t_iter);
         let done = state.global_step >= cfg.total_steps;
+        // 5. evaluate on the held-out fields; a new best is written to best/
         let eval_due =
             cfg.eval_every > 0 && state.global_step - state.last_eval_step >= cfg.eval_every;
         if !opts.dry && (eval_due || done) {
@@ -713,33 +488,15 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
                 })?;
             }
         }
-        if let Some(w) = tb.as_mut() {
-            let s = state.global_step as usize;
-            let fields = last.fields();
-            for (tag, v) in &fields[1..] {
-                if v.is_finite() {
-                    w.add_scalar(tag, *v as f32, s);
-                }
-            }
-            w.flush();
-            let row = csv_row(&fields);
-            use std::io::Write;
-            let mut f = std::fs::OpenOptions::new()
-                .append(true)
-                .open(&csv_path)
-                .map_err(|e| Error::io(&csv_path, e))?;
-            writeln!(f, "{row}").map_err(|e| Error::io(&csv_path, e))?;
+        let fields = last.fields();
+        if let Some(m) = metrics.as_mut() {
+            m.write(&fields)?;
         }
         if let Some(b) = &bar {
             b.set_position(state.global_step);
-            b.set_message(format!(
-                "visits {:.2}{}",
-                last.visits_mean,
-                last.eval_visits_mean
-                    .map_or(String::new(), |v| format!(" eval {v:.2}"))
-            ));
+            b.set_message(progress_message(&fields, &IterationLog::PROGRESS));
         }
-        // 5. checkpoint
+        // 6. checkpoint
         let stop = opts.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst));
         let ck_due = state.global_step - state.last_checkpoint_step >= cfg.checkpoint_every;
         let last_of_call = opts.max_iterations.is_some_and(|m| iters_this_call >= m);
@@ -747,10 +504,9 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
             state.last_checkpoint_step = state.global_step;
             state.rng = RngState::capture(&rng);
             state.venv = venv.snapshot();
-            state.ep_rewards = ep_r.iter().copied().collect();
-            state.ep_lengths = ep_l.iter().copied().collect();
-            state.ep_visits = ep_v.iter().copied().collect();
-            save_latest(&model, &optim, &state)?;
+            (state.ep_rewards, state.ep_lengths, state.ep_visits) = episodes.to_parts();
+            let meta = meta_of(cfg, state.global_step, state.best_eval);
+            checkpoint::save_resumable(&run_dir.join("latest"), &model, &meta, &optim, &state)?;
         }
         if stop {
             break;
@@ -770,4 +526,17 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
         best_eval: state.best_eval,
         model,
     })
+}
+
+/// The progress bar of a run of `total` steps, at `position`.
+pub(crate) fn progress_bar(total: u64, position: u64) -> indicatif::ProgressBar {
+    let b = indicatif::ProgressBar::new(total);
+    b.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} steps {per_sec} [{elapsed_precise} < {eta_precise}] {msg}",
+        )
+        .expect("template"),
+    );
+    b.set_position(position);
+    b
 }

@@ -4,9 +4,14 @@ use burn::module::{Module, ModuleVisitor, Param, ParamId};
 use burn::optim::GradientsParams;
 use burn::tensor::{Bool, Device, Int, Tensor, TensorData};
 
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+
+use crate::error::{Error, Result};
 use crate::ppo::config::PpoConfig;
 use crate::ppo::dist::{entropy, masked_log_probs};
 use crate::ppo::model::ActorCritic;
+use crate::ppo::rollout::RolloutBuffer;
 
 /// A minibatch on the CPU, flat and row-major.
 #[derive(Clone, Debug, Default)]
@@ -305,6 +310,89 @@ pub fn sharded_grads(
     }
     let g = std::mem::replace(acc, GradientsParams::new());
     (st, g)
+}
+
+/// What one PPO update did.
+#[derive(Clone, Debug, Default)]
+pub struct UpdateStats {
+    /// Mean loss statistics of the minibatches stepped.
+    pub mean: LossStats,
+    /// Mean approximate KL of every minibatch evaluated (the one that stopped early included).
+    pub approx_kl: f64,
+    /// Minibatch gradient steps taken.
+    pub gradient_steps: u64,
+}
+
+/// One PPO update of `model` on `buf`: `n_epochs` passes over minibatches of `batch_size`
+/// shuffled rows (shuffled with `rng`), each gradient computed in `shards` blocks, clipped to
+/// `max_grad_norm` and stepped by `optim` at learning rate `lr`; an epoch stops early when a
+/// minibatch's KL exceeds 1.5 × `target_kl` (SB3's rule). `step` only names the point of a
+/// non-finite loss in the error.
+///
+/// # Errors
+/// [`Error::NonFinite`] when a loss or, after the update, a parameter is NaN or infinite.
+#[allow(clippy::too_many_arguments)]
+pub fn ppo_update(
+    mut model: ActorCritic,
+    optim: &mut burn::optim::ModuleOptimizer,
+    buf: &RolloutBuffer,
+    rng: &mut ChaCha8Rng,
+    (p, shards, lr): (&PpoConfig, usize, f64),
+    ids: &[(ParamId, usize)],
+    device: &Device,
+    step: u64,
+) -> Result<(ActorCritic, UpdateStats)> {
+    let mut sum = LossStats::default();
+    let mut stepped = 0u64;
+    let mut kls = Vec::new();
+    let mut idx: Vec<usize> = (0..buf.len()).collect();
+    'epochs: for _ in 0..p.n_epochs {
+        idx.shuffle(rng);
+        for chunk in idx.chunks(p.batch_size) {
+            let mb = buf.minibatch(chunk, p.normalize_advantage);
+            let (st, mut gp) = sharded_grads(&model, &mb, shards, ids, p, p.clip_range, device);
+            if !st.loss.is_finite() {
+                return Err(Error::NonFinite {
+                    step,
+                    message: format!("loss = {}", st.loss),
+                });
+            }
+            kls.push(st.approx_kl);
+            if let Some(tk) = p.target_kl
+                && st.approx_kl > 1.5 * tk
+            {
+                break 'epochs;
+            }
+            clip_global_norm(&mut gp, ids, p.max_grad_norm);
+            model = optim.step(lr, model, gp);
+            stepped += 1;
+            sum.add_scaled(&st, 1.0);
+        }
+    }
+    if model.first_non_finite().is_some() {
+        return Err(Error::NonFinite {
+            step,
+            message: "a network parameter is NaN or infinite".into(),
+        });
+    }
+    let k = stepped.max(1) as f64;
+    let mean = LossStats {
+        loss: sum.loss / k,
+        policy_gradient_loss: sum.policy_gradient_loss / k,
+        value_loss: sum.value_loss / k,
+        entropy_loss: sum.entropy_loss / k,
+        approx_kl: sum.approx_kl / k,
+        clip_fraction: sum.clip_fraction / k,
+    };
+    let approx_kl = kls.iter().sum::<f64>() / kls.len().max(1) as f64;
+    Ok((
+        model,
+        UpdateStats {
+            mean,
+            approx_kl,
+            gradient_steps: stepped,
+        },
+    ))
 }
 
 fn sq_norm<const D: usize>(g: &GradientsParams, id: ParamId) -> Option<Tensor<1>> {

@@ -178,26 +178,67 @@ pub struct Plan {
     pub reward: f64,
 }
 
-/// Replays a plan found from a state of an episode, checking that the episode is still on it.
+/// What identifies a state of an episode: its step count, the object the servicer is at, the
+/// visited set, and the exact time and Δv left (two different histories practically never
+/// share all of them; a deterministic replay of one history always does).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Waypoint {
+    steps: usize,
+    object: usize,
+    t_s: u64,
+    dv_km_s: u64,
+    visited: Vec<bool>,
+}
+
+impl Waypoint {
+    /// The waypoint of `env`'s current state.
+    pub fn of(env: &AdrEnv) -> Self {
+        Waypoint {
+            steps: env.steps(),
+            object: env.current_object(),
+            t_s: env.t_s().to_bits(),
+            dv_km_s: env.dv_rem_km_s().to_bits(),
+            visited: env.visited().to_vec(),
+        }
+    }
+}
+
+/// Replays a plan found from a state of an episode, checking that the episode is still on it:
+/// each state the plan passes through is recorded when the cursor is made, and the plan's next
+/// action is offered only in that state. An episode that leaves the plan (another action was
+/// played, as when a DAgger student overrules its expert) gets `None`, and the planner
+/// searches again from where the episode is.
 #[derive(Clone, Debug, Default)]
 pub struct PlanCursor {
     plan: Plan,
-    /// The environment step count at which the plan starts.
-    start_step: usize,
+    /// The state before each action of the plan (fewer where an action would be invalid).
+    path: Vec<Waypoint>,
 }
 
 impl PlanCursor {
-    /// Follow `plan`, which starts at `env`'s current step.
+    /// Follow `plan`, which starts at `env`'s current state.
     pub fn new(plan: Plan, env: &AdrEnv) -> Self {
-        PlanCursor {
-            plan,
-            start_step: env.steps(),
+        // the env's own copy: its transfer mode, so the replay is what the episode will do
+        let mut e = env.clone();
+        let mut path = Vec::with_capacity(plan.actions.len());
+        for &a in &plan.actions {
+            path.push(Waypoint::of(&e));
+            if e.is_done() || !e.action_masks()[a] {
+                break;
+            }
+            e.step(a);
         }
+        PlanCursor { plan, path }
     }
 
-    /// The plan's action for `env`'s state, if `env` is on the plan and the action is valid.
+    /// The plan's action for `env`'s state, if `env` is in a state of the plan and the action
+    /// is valid there.
     pub fn next(&self, env: &AdrEnv) -> Option<usize> {
-        let k = env.steps().checked_sub(self.start_step)?;
+        let first = self.path.first()?;
+        let k = env.steps().checked_sub(first.steps)?;
+        if self.path.get(k)? != &Waypoint::of(env) {
+            return None;
+        }
         let a = *self.plan.actions.get(k)?;
         env.action_masks()[a].then_some(a)
     }

@@ -48,7 +48,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::baselines::{Score, greedy_return};
 use crate::env::AdrEnv;
 use crate::planner::{NetSource, Planner, valid_actions};
-use crate::search::{NetBatch, search_copy};
+use crate::search::{NetBatch, Waypoint, search_copy};
 
 /// How values are backed up.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -505,14 +505,8 @@ impl Puct {
 
     /// Make the root a node for `env`'s state, reusing the kept subtree when it is that state.
     fn set_root(&mut self, env: &AdrEnv) {
-        let same = self.root != NONE && {
-            let r = &self.nodes[self.root as usize].env;
-            r.steps() == env.steps()
-                && r.current_object() == env.current_object()
-                && r.t_s() == env.t_s()
-                && r.dv_rem_km_s() == env.dv_rem_km_s()
-                && r.visited() == env.visited()
-        };
+        let same = self.root != NONE
+            && Waypoint::of(&self.nodes[self.root as usize].env) == Waypoint::of(env);
         if !(self.cfg.reuse && same) {
             self.nodes.clear();
             self.q_min = f64::INFINITY;

@@ -25,11 +25,11 @@ pub struct RolloutConfig {
     pub base: BaseSpec,
 }
 
-/// The best complete plan found so far and its value from the episode's current step on.
+/// The best complete plan found so far and its value from the episode's current state on
+/// (valid while the cursor confirms the episode is on the plan).
 struct Stored {
     cursor: PlanCursor,
     value: f64,
-    at_step: usize,
 }
 
 /// The rollout planner.
@@ -80,14 +80,12 @@ impl Planner for PolicyRollout {
         }
         let (v, i) = pick.expect("at least one candidate");
         if let Some(st) = self.best.as_mut()
-            && st.at_step == env.steps()
             && st.value + 1e-9 >= v
             && let Some(a) = st.cursor.next(env)
         {
             // no candidate beats the stored plan: follow it
             let mut e = env.clone();
             st.value -= e.step(a).reward;
-            st.at_step += 1;
             return Some(a);
         }
         let mut actions = vec![cands[i]];
@@ -95,7 +93,6 @@ impl Planner for PolicyRollout {
         self.best = Some(Stored {
             cursor: PlanCursor::new(Plan { actions, reward: v }, env),
             value: v - rewards[i],
-            at_step: env.steps() + 1,
         });
         Some(cands[i])
     }

@@ -430,3 +430,75 @@ fn dominated_duplicates_are_dropped_and_the_rest_kept() {
     let kept = beam::tests_support::dedup(vec![node(&[a, b]), node(&[b, a]), node(&[a, b])]);
     assert_eq!(kept, vec![vec![a, b], vec![b, a]]);
 }
+
+/// A planner that is overruled (the episode plays another valid action than the one it chose,
+/// as a DAgger student does to its expert) answers the state it is led into as a fresh planner
+/// of the same kind would from there: a stored plan is followed only while the episode is on
+/// it, even when the step count still matches the plan's. (On its own plan it may answer
+/// otherwise than a fresh search: it keeps the best plan it found earlier.)
+#[test]
+fn overruled_planners_answer_as_fresh_ones() {
+    let deterministic = [
+        "beam",
+        "beam-net-topk",
+        "policy-rollout",
+        "policy-rollout-net",
+    ];
+    for sc in SCENARIOS {
+        let env0 = env_of(sc, 10, 21);
+        for (name, mut used) in planners() {
+            if !deterministic.contains(&name) {
+                continue;
+            }
+            let mut env = env0.clone();
+            used.begin_episode(5);
+            let mut k = 0;
+            while !env.is_done() {
+                let Some(a) = used.act(&env) else { break };
+                if k % 2 == 0 {
+                    // the first state, or one the last step's overrule led to
+                    let mut fresh = planners()
+                        .into_iter()
+                        .find(|(n, _)| *n == name)
+                        .expect("listed")
+                        .1;
+                    fresh.begin_episode(5);
+                    assert_eq!(Some(a), fresh.act(&env), "{name} {sc:?}, step {k}");
+                }
+                // every other step, overrule it with the last other valid action
+                let other = crate::planner::valid_actions(env.action_masks())
+                    .filter(|&b| b != a)
+                    .last();
+                env.step(if k % 2 == 1 { other.unwrap_or(a) } else { a });
+                k += 1;
+            }
+            assert!(k > 2, "{name} {sc:?}: the episode ended at once");
+        }
+    }
+}
+
+/// The cursor offers the plan's action only in the plan's own states.
+#[test]
+fn plan_cursor_refuses_a_state_off_the_plan() {
+    let env = env_of(Scenario::Nominal, 10, 3);
+    let valid: Vec<usize> = crate::planner::valid_actions(env.action_masks()).collect();
+    let (a, b) = (valid[0], valid[1]);
+    let mut on = env.clone();
+    on.step(a);
+    let next = crate::planner::valid_actions(on.action_masks())
+        .next()
+        .unwrap();
+    let cursor = PlanCursor::new(
+        Plan {
+            actions: vec![a, next],
+            reward: 0.0,
+        },
+        &env,
+    );
+    assert_eq!(cursor.next(&env), Some(a));
+    assert_eq!(cursor.next(&on), Some(next));
+    let mut off = env.clone();
+    off.step(b);
+    assert_eq!(off.steps(), on.steps());
+    assert_eq!(cursor.next(&off), None, "same step count, another state");
+}

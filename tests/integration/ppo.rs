@@ -413,3 +413,54 @@ fn warm_start_from_a_checkpoint() {
     .to_string();
     assert!(e.contains("--init") && e.contains("shape"), "{e}");
 }
+
+/// A distillation with `[init]` starts from the checkpoint's weights (at a negligible learning
+/// rate it ends there), plays its episodes on the listed missions in turn, and refuses a
+/// checkpoint of another shape.
+#[test]
+fn distillation_starts_from_init_and_plays_the_listed_missions() {
+    use adr::baselines::{Greedy, Score};
+    use adr::planner::FnFactory;
+    let root = tempfile::tempdir().unwrap();
+    let mut a = tiny(&root.path().join("a"));
+    a.total_steps = 256;
+    let first = train(&a, &TrainOptions::default()).unwrap();
+    let expert = FnFactory::new("greedy-ratio", || Box::new(Greedy(Score::Ratio)));
+    let distil = |hidden: Vec<usize>, scenarios: Vec<Scenario>| {
+        let mut b = tiny(&root.path().join("b"));
+        b.policy.hidden = hidden;
+        b.init = Some(adr::ppo::InitConfig {
+            checkpoint: root.path().join("a/latest"),
+            optimizer: adr::ppo::InitOptimizer::Fresh,
+        });
+        b.distill = Some(adr::ppo::distill::DistillConfig {
+            expert: "greedy-ratio".into(),
+            rounds: 1,
+            episodes: 4,
+            epochs: 1,
+            learning_rate: 1e-12,
+            scenarios,
+            ..Default::default()
+        });
+        adr::ppo::distill::distill(&b, &expert, true, false, None)
+    };
+    let s = distil(vec![64, 64], vec![Scenario::Nominal, Scenario::ReducedFuel]).unwrap();
+    let (got, want) = (params(&s.model), params(&first.model));
+    let worst = got
+        .iter()
+        .zip(&want)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f32, f32::max);
+    assert!(worst < 1e-6, "moved by {worst}");
+    // 4 greedy episodes on nominal and reduced-fuel fields, not the config's reduced-time
+    // ones: greedy visits far more with 7 days than with 3 (seen through visits_mean)
+    let time_only = distil(vec![64, 64], vec![]).unwrap();
+    assert!(
+        s.rounds[0].visits_mean > time_only.rounds[0].visits_mean + 1.0,
+        "{} vs {}",
+        s.rounds[0].visits_mean,
+        time_only.rounds[0].visits_mean
+    );
+    let e = distil(vec![32], vec![]).err().unwrap().to_string();
+    assert!(e.contains("--init") && e.contains("shape"), "{e}");
+}
