@@ -786,15 +786,11 @@ impl PyPolicy {
 
 /// Planner specs from strings, each `NAME[:KEY=VALUE,...]`, comma lists split as on the CLI.
 fn specs(items: &[String]) -> PyResult<Vec<adr::agents::PlannerSpec>> {
-    let split: Vec<String> = items
-        .iter()
-        .flat_map(|s| s.split(',').map(str::to_string).collect::<Vec<_>>())
-        .filter(|s| !s.trim().is_empty())
-        .collect();
-    if split.is_empty() {
+    let specs = adr::agents::parse_planner_texts(items).map_err(py_err)?;
+    if specs.is_empty() {
         return Err(value_err("planner", "no planner given"));
     }
-    adr::agents::parse_planners(&split).map_err(py_err)
+    Ok(specs)
 }
 
 fn registry(mcts_simulations: usize) -> PyResult<adr::agents::Registry> {
