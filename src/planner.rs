@@ -16,6 +16,13 @@ pub trait Planner: Send {
     /// Choose an action for the current state; `None` when no action is valid.
     /// Must return only actions whose mask entry is true.
     fn act(&mut self, env: &AdrEnv) -> Option<usize>;
+
+    /// The search's distribution over the actions (`n_debris + 1` entries summing to 1, zero on
+    /// masked actions) at its last decision, for planners that have one: PUCT's root visit
+    /// counts. Learning from search trains toward it (`distill.target = "visits"`).
+    fn last_policy(&self) -> Option<Vec<f32>> {
+        None
+    }
 }
 
 /// Builds one planner per episode; shared across threads.

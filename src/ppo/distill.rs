@@ -31,7 +31,7 @@ use crate::env::{AdrEnv, EnvConfig, Scenario};
 use crate::error::{Error, Result};
 use crate::planner::{Planner, PlannerFactory};
 use crate::ppo::checkpoint::{self, Meta};
-use crate::ppo::config::TrainConfig;
+use crate::ppo::config::{LrSchedule, TrainConfig};
 use crate::ppo::dist::{argmax_row, masked_log_probs};
 use crate::ppo::metrics::{MetricsWriter, progress_message};
 use crate::ppo::model::ActorCritic;
@@ -54,8 +54,10 @@ pub struct DistillConfig {
     pub epochs: usize,
     /// Minibatch size.
     pub batch_size: usize,
-    /// Adam learning rate (constant).
+    /// Adam learning rate (of the first round, under `lr_schedule`).
     pub learning_rate: f64,
+    /// `constant`, or `linear`: round r of R trains at `learning_rate` × (1 − r / R).
+    pub lr_schedule: LrSchedule,
     /// Probability of playing the expert's action is `beta^round` (round 0: always the
     /// expert's, behaviour cloning; 1.0: every round).
     pub beta: f64,
@@ -72,6 +74,21 @@ pub struct DistillConfig {
     /// `scenarios[k % len]`, the env's randomisation off); empty: every episode on the env
     /// section as configured (its scenario, or its domain randomisation).
     pub scenarios: Vec<Scenario>,
+    /// What the policy is trained toward: `action` (cross-entropy toward the expert's choice)
+    /// or `visits` (toward the search's distribution over actions, PUCT's root visit counts:
+    /// AlphaZero's policy target; needs a `puct` or `gumbel` expert).
+    pub target: DistillTarget,
+}
+
+/// The policy target of a distillation (`distill.target`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DistillTarget {
+    /// The expert's action.
+    #[default]
+    Action,
+    /// The search's visit distribution ([`Planner::last_policy`]).
+    Visits,
 }
 
 impl Default for DistillConfig {
@@ -83,11 +100,13 @@ impl Default for DistillConfig {
             epochs: 10,
             batch_size: 256,
             learning_rate: 1e-3,
+            lr_schedule: LrSchedule::Constant,
             beta: 0.5,
             vf_coef: 0.5,
             max_states: 200_000,
             permute_debris: true,
             scenarios: Vec::new(),
+            target: DistillTarget::Action,
         }
     }
 }
@@ -154,6 +173,8 @@ struct Dataset {
     masks: Vec<bool>,
     labels: Vec<i64>,
     returns: Vec<f32>,
+    /// The search's distributions `[n, n_actions]` (`target = "visits"`; else empty).
+    targets: Vec<f32>,
 }
 
 impl Dataset {
@@ -175,6 +196,7 @@ impl Dataset {
             self.masks.extend_from_slice(&e.masks);
             self.labels.extend_from_slice(&e.labels);
             self.returns.extend_from_slice(&ret);
+            self.targets.extend_from_slice(&e.targets);
         }
     }
 
@@ -187,6 +209,9 @@ impl Dataset {
             self.masks.drain(..cut * na);
             self.labels.drain(..cut);
             self.returns.drain(..cut);
+            if !self.targets.is_empty() {
+                self.targets.drain(..cut * na);
+            }
         }
     }
 }
@@ -267,6 +292,7 @@ struct Episode {
     masks: Vec<bool>,
     labels: Vec<i64>,
     rewards: Vec<f32>,
+    targets: Vec<f32>,
 }
 
 /// A round's played episodes and their figures.
@@ -291,6 +317,7 @@ fn collect_round(
     n: usize,
     seed: impl Fn(usize) -> u64,
     p_expert: f64,
+    visits: bool,
     device: &burn::tensor::Device,
 ) -> Result<Played> {
     let (os, na) = (envs[0].obs_size(), envs[0].n_debris + 1);
@@ -307,6 +334,7 @@ fn collect_round(
                 masks: Vec::new(),
                 labels: Vec::new(),
                 rewards: Vec::new(),
+                targets: Vec::new(),
             })
         })
         .collect::<Result<_>>()?;
@@ -344,6 +372,12 @@ fn collect_round(
                 e.obs.extend_from_slice(o);
                 e.masks.extend_from_slice(e.env.action_masks());
                 e.labels.push(label as i64);
+                if visits {
+                    match e.expert.last_policy() {
+                        Some(p) => e.targets.extend_from_slice(&p),
+                        None => e.targets.extend((0..na).map(|a| (a == label) as u8 as f32)),
+                    }
+                }
                 let play = if e.rng.random::<f64>() < p_expert {
                     label
                 } else {
@@ -369,10 +403,10 @@ fn collect_round(
 }
 
 /// `epochs` passes of minibatches over `data` (shuffled with `rng`; with `permute_debris`,
-/// every row's debris in a fresh random order): masked cross-entropy toward the label plus
-/// `vf_coef` × the value head's squared error against the return, gradients clipped as PPO's,
-/// Adam at the constant learning rate. Returns the model and the last epoch's mean
-/// cross-entropy and value loss.
+/// every row's debris in a fresh random order): masked cross-entropy toward the label (or the
+/// search's distribution) plus `vf_coef` × the value head's squared error against the return,
+/// gradients clipped as PPO's, Adam at learning rate `lr`. Returns the model and the last
+/// epoch's mean cross-entropy and value loss.
 #[allow(clippy::too_many_arguments)]
 fn train_round(
     mut model: ActorCritic,
@@ -382,6 +416,7 @@ fn train_round(
     cfg: &TrainConfig,
     ids: &[(burn::module::ParamId, usize)],
     rng: &mut ChaCha8Rng,
+    lr: f64,
     ad: &burn::tensor::Device,
 ) -> (ActorCritic, f64, f64) {
     let (os, na) = (cfg.env.obs_size(), cfg.env.n_debris + 1);
@@ -399,6 +434,8 @@ fn train_round(
             let mut m = Vec::with_capacity(b * na);
             let mut l = Vec::with_capacity(b);
             let mut r = Vec::with_capacity(b);
+            let soft = !data.targets.is_empty();
+            let mut t = Vec::with_capacity(if soft { b * na } else { 0 });
             for &i in chunk {
                 let (obs, mask) = (
                     &data.obs[i * os..(i + 1) * os],
@@ -407,6 +444,11 @@ fn train_round(
                 if dc.permute_debris {
                     perm.shuffle(rng);
                     permute_row(obs, mask, &perm, &mut o, &mut m);
+                    if soft {
+                        let row = &data.targets[i * na..(i + 1) * na];
+                        t.extend(perm.iter().map(|&p| row[p]));
+                        t.push(row[n_debris]);
+                    }
                     let lab = data.labels[i] as usize;
                     l.push(if lab < n_debris {
                         perm.iter().position(|&p| p == lab).expect("a permutation") as i64
@@ -417,6 +459,9 @@ fn train_round(
                     o.extend_from_slice(obs);
                     m.extend_from_slice(mask);
                     l.push(data.labels[i]);
+                    if soft {
+                        t.extend_from_slice(&data.targets[i * na..(i + 1) * na]);
+                    }
                 }
                 r.push(data.returns[i]);
             }
@@ -425,10 +470,14 @@ fn train_round(
             let labels = Tensor::<2, Int>::from_data(TensorData::new(l, [b, 1]), ad);
             let ret = Tensor::<1>::from_data(TensorData::new(r, [b]), ad);
             let (logits, values) = model.forward(x);
-            let lp = masked_log_probs(logits, valid)
-                .gather(1, labels)
-                .flatten::<1>(0, 1);
-            let ce = lp.mean().neg();
+            let lp = masked_log_probs(logits, valid);
+            let ce = if soft {
+                // cross-entropy toward the search's distribution
+                let target = Tensor::<2>::from_data(TensorData::new(t, [b, na]), ad);
+                (lp * target).sum_dim(1).mean().neg()
+            } else {
+                lp.gather(1, labels).flatten::<1>(0, 1).mean().neg()
+            };
             let vl = (values - ret).square().mean();
             let total = ce.clone() + vl.clone().mul_scalar(dc.vf_coef as f32);
             if last {
@@ -442,7 +491,7 @@ fn train_round(
             }
             let mut grads = GradientsParams::from_grads(total.backward(), &model);
             clip_global_norm(&mut grads, ids, cfg.ppo.max_grad_norm);
-            model = optim.step(dc.learning_rate, model, grads);
+            model = optim.step(lr, model, grads);
         }
     }
     (
@@ -478,6 +527,22 @@ pub fn distill(
     let envs = dc.env_configs(&cfg.env);
     for e in &envs {
         expert.check(e)?;
+    }
+    if dc.target == DistillTarget::Visits {
+        let mut probe = expert.build();
+        let env = AdrEnv::new(envs[0].clone(), 0)?;
+        probe.begin_episode(0);
+        probe.act(&env);
+        if probe.last_policy().is_none() {
+            return Err(Error::config(
+                "distill.target",
+                format!(
+                    "\"visits\" needs a search that reports a visit distribution (puct, gumbel); \
+                     {} does not: use target = \"action\"",
+                    expert.label()
+                ),
+            ));
+        }
     }
     let device = crate::ppo::device(cfg.backend)?;
     let ad = device.clone().autodiff();
@@ -532,12 +597,16 @@ pub fn distill(
             dc.episodes,
             seeds,
             dc.beta.powi(round as i32),
+            dc.target == DistillTarget::Visits,
             &device,
         )?;
         data.append(&played, gamma);
         data.keep_last(dc.max_states, os, na);
         // 2. train on the aggregated dataset
-        let (m, ce, vl) = train_round(model, &mut optim, &data, &dc, cfg, &ids, &mut rng, &ad);
+        let lr = dc
+            .lr_schedule
+            .at(dc.learning_rate, 1.0 - round as f64 / dc.rounds as f64);
+        let (m, ce, vl) = train_round(model, &mut optim, &data, &dc, cfg, &ids, &mut rng, lr, &ad);
         model = m;
         if model.first_non_finite().is_some() {
             return Err(Error::NonFinite {

@@ -169,6 +169,8 @@ pub struct Puct {
     q_max: f64,
     /// Statistics of the last decision.
     pub last: PuctStats,
+    /// Root visit counts of the last decision, normalised (see [`Planner::last_policy`]).
+    last_policy: Option<Vec<f32>>,
 }
 
 impl Puct {
@@ -185,7 +187,27 @@ impl Puct {
             q_min: f64::INFINITY,
             q_max: f64::NEG_INFINITY,
             last: PuctStats::default(),
+            last_policy: None,
         }
+    }
+
+    /// The root's visit counts per action, normalised (the played action's one-hot when no
+    /// child was visited, as when only one action is valid).
+    fn root_visits(&self, n_actions: usize, played: usize) -> Vec<f32> {
+        let mut p = vec![0.0f32; n_actions];
+        let root = &self.nodes[self.root as usize];
+        for e in &root.edges {
+            if e.child != NONE {
+                p[e.action] = self.nodes[e.child as usize].visits as f32;
+            }
+        }
+        let total: f32 = p.iter().sum();
+        if total > 0.0 {
+            p.iter_mut().for_each(|x| *x /= total);
+        } else {
+            p[played] = 1.0;
+        }
+        p
     }
 
     fn value(&self, n: &Node) -> f64 {
@@ -654,6 +676,7 @@ impl Planner for Puct {
         };
         let root = self.root;
         let a = self.nodes[root as usize].edges[k].action;
+        self.last_policy = Some(self.root_visits(env.n_actions(), a));
         self.root = if self.cfg.reuse {
             self.child(root, k)
         } else {
@@ -662,5 +685,9 @@ impl Planner for Puct {
         self.last.nodes = self.nodes.len();
         self.last.net_passes = self.net.as_ref().map_or(0, |n| n.passes);
         Some(a)
+    }
+
+    fn last_policy(&self) -> Option<Vec<f32>> {
+        self.last_policy.clone()
     }
 }

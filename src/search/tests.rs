@@ -502,3 +502,28 @@ fn plan_cursor_refuses_a_state_off_the_plan() {
     assert_eq!(off.steps(), on.steps());
     assert_eq!(cursor.next(&off), None, "same step count, another state");
 }
+
+/// PUCT reports its root visit distribution after each decision: a probability vector over
+/// the actions, zero on masked ones; planners without one report none.
+#[test]
+fn puct_reports_its_root_visits() {
+    let env = env_of(Scenario::Nominal, 10, 8);
+    for (name, mut p) in planners() {
+        p.begin_episode(1);
+        let a = p.act(&env).unwrap();
+        let policy = p.last_policy();
+        if !name.starts_with("puct") && !name.starts_with("gumbel") {
+            assert!(policy.is_none(), "{name}");
+            continue;
+        }
+        let policy = policy.unwrap_or_else(|| panic!("{name} reports no visits"));
+        assert_eq!(policy.len(), env.n_actions(), "{name}");
+        let total: f32 = policy.iter().sum();
+        assert!((total - 1.0).abs() < 1e-5, "{name}: sums to {total}");
+        for (k, &x) in policy.iter().enumerate() {
+            assert!(x >= 0.0);
+            assert!(env.action_masks()[k] || x == 0.0, "{name}: mass on masked {k}");
+        }
+        assert!(policy[a] > 0.0, "{name}: the played action was never visited");
+    }
+}
