@@ -306,20 +306,21 @@ struct Played {
     visits_mean: f64,
 }
 
-/// Play `n` episodes in lockstep (episode k on `envs[k % len]` with field seed `seed(k)`): at
-/// every state the expert labels its action, and the action played is the expert's with
-/// probability `p_expert`, else the policy's masked argmax. One batched forward pass of `model`
+/// Play round `round`'s `dc.episodes` episodes in lockstep (episode k on `envs[k % len]` with
+/// field seed `seed(k)`): at every state the expert labels its action (and, for
+/// `target = "visits"`, its distribution), and the action played is the expert's with
+/// probability `dc.beta^round`, else the policy's masked argmax. One batched forward pass of `model`
 /// per step on this thread; the expert's labels and the env steps run on all cores.
 fn collect_round(
     model: &ActorCritic,
     expert: &dyn PlannerFactory,
     envs: &[EnvConfig],
-    n: usize,
+    (dc, round): (&DistillConfig, usize),
     seed: impl Fn(usize) -> u64,
-    p_expert: f64,
-    visits: bool,
     device: &burn::tensor::Device,
 ) -> Result<Played> {
+    let (n, p_expert) = (dc.episodes, dc.beta.powi(round as i32));
+    let visits = dc.target == DistillTarget::Visits;
     let (os, na) = (envs[0].obs_size(), envs[0].n_debris + 1);
     let mut eps: Vec<Episode> = (0..n)
         .map(|k| {
@@ -590,16 +591,7 @@ pub fn distill(
                 .wrapping_add(cfg.seed.wrapping_mul(1 << 24))
                 .wrapping_add((round * dc.episodes + k) as u64)
         };
-        let played = collect_round(
-            &model.valid(),
-            expert,
-            &envs,
-            dc.episodes,
-            seeds,
-            dc.beta.powi(round as i32),
-            dc.target == DistillTarget::Visits,
-            &device,
-        )?;
+        let played = collect_round(&model.valid(), expert, &envs, (&dc, round), seeds, &device)?;
         data.append(&played, gamma);
         data.keep_last(dc.max_states, os, na);
         // 2. train on the aggregated dataset

@@ -108,9 +108,13 @@ impl RolloutBuffer {
             }
             venv.step(&actions);
             let bootstrap = self.truncation_values(venv, model, device);
-            for e in 0..ne {
-                self.rewards[base + e] = venv.rewards[e] + gamma * bootstrap[e];
-                self.last_starts[e] = venv.terminated[e] || venv.truncated[e];
+            for (e, (r, start)) in self.rewards[base..base + ne]
+                .iter_mut()
+                .zip(&mut self.last_starts)
+                .enumerate()
+            {
+                *r = venv.rewards[e] + gamma * bootstrap[e];
+                *start = venv.terminated[e] || venv.truncated[e];
             }
             for st in venv.drain_finished() {
                 episodes.push(st.reward, st.length, st.visits);

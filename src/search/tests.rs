@@ -522,8 +522,14 @@ fn puct_reports_its_root_visits() {
         assert!((total - 1.0).abs() < 1e-5, "{name}: sums to {total}");
         for (k, &x) in policy.iter().enumerate() {
             assert!(x >= 0.0);
-            assert!(env.action_masks()[k] || x == 0.0, "{name}: mass on masked {k}");
+            assert!(
+                env.action_masks()[k] || x == 0.0,
+                "{name}: mass on masked {k}"
+            );
         }
-        assert!(policy[a] > 0.0, "{name}: the played action was never visited");
+        assert!(
+            policy[a] > 0.0,
+            "{name}: the played action was never visited"
+        );
     }
 }

@@ -501,5 +501,8 @@ fn distillation_toward_search_visits() {
         .err()
         .unwrap()
         .to_string();
-    assert!(e.contains("distill.target") && e.contains("greedy-ratio"), "{e}");
+    assert!(
+        e.contains("distill.target") && e.contains("greedy-ratio"),
+        "{e}"
+    );
 }
