@@ -1,17 +1,29 @@
 #!/usr/bin/env bash
-# Learning from search (issue 13): distil the one-step rollout planner into the study's MLP,
-# then evaluate it beside the PPO-trained MLPs, greedy-ratio and the expert on the 100 test
-# cases of each scenario. About 25 min of distillation and 1 min of evaluation on 2 cores.
+# Learning from search (issue 13): distil search planners into the study's MLP in three
+# stages, each starting from the last, then evaluate the stages beside the PPO-trained MLPs,
+# greedy-ratio and the stage-1 expert on the 100 test cases of each scenario, and the searches
+# that use the distilled MLP against the same searches with the PPO MLP (nominal).
+#   stage 1  configs/mlp-distilled.toml    expert rollout,                         ~25 min
+#   stage 2  configs/mlp-distilled-2.toml  expert policy-rollout over the object-wise
+#                                          DR policy,                              ~20 min
+#   stage 3  configs/mlp-distilled-3.toml  the same, learning rate decayed,        ~15 min
+# (2 cores, each alone; the evaluations take about 5 min.)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --locked
 bin=target/release
-$bin/adr-train --config configs/mlp-distilled.toml --quiet --overwrite
-mkdir -p checkpoints/mlp-distilled
-cp runs/mlp-distilled/best/{model.bpk,meta.json} runs/mlp-distilled/metrics.csv checkpoints/mlp-distilled/
-cp runs/mlp-distilled/config.toml checkpoints/mlp-distilled/train_config.toml
-$bin/adr-eval curves checkpoints/mlp-distilled --out checkpoints/mlp-distilled --name learning_curve
-rm -f checkpoints/mlp-distilled/learning_curve.svg
-$bin/adr-eval checkpoints/mlp-distilled checkpoints/nominal checkpoints/randomized \
+for name in mlp-distilled mlp-distilled-2 mlp-distilled-3; do
+    $bin/adr-train --config configs/$name.toml --quiet --overwrite
+    mkdir -p checkpoints/$name
+    cp runs/$name/best/{model.bpk,meta.json} runs/$name/metrics.csv checkpoints/$name/
+    cp runs/$name/config.toml checkpoints/$name/train_config.toml
+    $bin/adr-eval curves checkpoints/$name --out checkpoints/$name --name learning_curve
+    rm -f checkpoints/$name/learning_curve.svg
+done
+$bin/adr-eval checkpoints/mlp-distilled-3 checkpoints/mlp-distilled-2 checkpoints/mlp-distilled \
+    checkpoints/nominal checkpoints/randomized \
     --planners greedy-ratio,rollout --cases 100 --no-plots \
     --best-known results/best_known.csv --out results/distill
+$bin/adr-eval --scenarios nominal --cases 100 --threads 1 --no-plots \
+    --planners policy-rollout:top_k=8,policy=checkpoints/mlp-distilled-3,policy-rollout:top_k=8,policy=checkpoints/nominal,puct:policy=checkpoints/mlp-distilled-3,c=0.5,batch=16,puct:policy=checkpoints/nominal,c=0.5,batch=16 \
+    --best-known results/best_known.csv --out results/distill/search
