@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Learning from search (issue 13): distil search planners into the study's MLP in three
 # stages, each starting from the last, then evaluate the stages beside the PPO-trained MLPs,
-# greedy-ratio and the stage-1 expert on the 100 test cases of each scenario, and the searches
-# that use the distilled MLP against the same searches with the PPO MLP (nominal).
+# greedy-ratio and the stage-1 expert on the 100 test cases of each scenario. (The searches that
+# use the distilled MLP are evaluated by results/reproduce.sh, into results/distill/search.)
 #   stage 1  configs/mlp-distilled.toml    expert rollout,                         ~25 min
 #   stage 2  configs/mlp-distilled-2.toml  expert policy-rollout over the object-wise
 #                                          DR policy,                              ~20 min
@@ -24,6 +24,3 @@ $bin/adr-eval checkpoints/mlp-distilled-3 checkpoints/mlp-distilled-2 checkpoint
     checkpoints/nominal checkpoints/randomized \
     --planners greedy-ratio,rollout --cases 100 --no-plots \
     --best-known results/best_known.csv --out results/distill
-$bin/adr-eval --scenarios nominal --cases 100 --threads 1 --no-plots \
-    --planners policy-rollout:top_k=8,policy=checkpoints/mlp-distilled-3,policy-rollout:top_k=8,policy=checkpoints/nominal,puct:policy=checkpoints/mlp-distilled-3,c=0.5,batch=16,puct:policy=checkpoints/nominal,c=0.5,batch=16 \
-    --best-known results/best_known.csv --out results/distill/search

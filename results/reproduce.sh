@@ -15,11 +15,20 @@ $bin --planners "beam:width=256,top_k=8,beam:policy=$ow,width=32,top_k=4,puct:po
 # planners (about 15 min on 2 cores)
 $bin $ck --planners mcts,mcts-greedy,greedy-ratio,rollout --planners-file configs/planners.toml \
     --scenarios nominal,time,fuel --cases 100 --seed 1000 --out results
-# per case, the best plan found by any of them (each replayed and checked), then the table again
-# with the gap to it
-$bin best-known results results/best-known-search --seed 1000 --out results/best_known.csv
-$bin merge results --out results --best-known results/best_known.csv
-$bin merge results/best-known-search --out results/best-known-search --best-known results/best_known.csv
+# search with the distilled MLP as base policy, prior and value, against the same searches with
+# the PPO-trained MLP (nominal, about 2 min); the distilled stages' table is results/distill.sh's
+m3=checkpoints/mlp-distilled-3
+$bin --planners "policy-rollout:top_k=8,policy=$m3,policy-rollout:top_k=8,policy=checkpoints/nominal,puct:policy=$m3,c=0.5,batch=16,puct:policy=checkpoints/nominal,c=0.5,batch=16" \
+    --scenarios nominal --cases 100 --seed 1000 --no-plots --out results/distill/search
+# per case, the best plan found by any of them (each replayed and checked), then the tables
+# again with the gap to it
+$bin best-known results results/best-known-search results/distill/search --seed 1000 --out results/best_known.csv
+for d in results results/best-known-search; do
+    $bin merge $d --out $d --best-known results/best_known.csv
+done
+for d in results/distill results/distill/search; do
+    $bin merge $d --out $d --best-known results/best_known.csv --no-plots
+done
 # one case per scenario with a step trace, for the mission-timeline figures
 $bin $ck --planners mcts,greedy-ratio,rollout,beam:top_k=8 --scenarios nominal,time,fuel --cases 1 --seed 1000 --out results/timeline --trace results/timeline/trace.csv
 # object-wise policies on fields of 20 and 100 debris

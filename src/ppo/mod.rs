@@ -1,9 +1,13 @@
 //! MaskablePPO on burn 0.22: the only module that imports burn.
 //!
-//! Reads like the single-file reference (sb3-contrib's `ppo_mask.py`): anneal
-//! the learning rate, collect a rollout on the vectorized env with the
-//! non-autodiff copy of the model, GAE, epochs over shuffled minibatches with a
-//! KL early stop, log. See [`train::train`].
+//! Reads like the single-file reference (sb3-contrib's `ppo_mask.py`), one named step per
+//! module: [`train::train`] anneals the learning rate, fills a [`rollout::RolloutBuffer`] on the
+//! vectorized env with the non-autodiff copy of the model (GAE included), runs
+//! [`update::ppo_update`] (epochs over shuffled minibatches, KL early stop), writes the
+//! iteration's [`train::IterationLog`] through [`metrics::MetricsWriter`] (metrics.csv,
+//! TensorBoard, the progress line), evaluates on held-out fields, and checkpoints
+//! ([`checkpoint::save_resumable`]). [`distill::distill`] teaches the same networks a search
+//! planner (DAgger) with the same checkpoint, metrics and evaluation steps.
 
 pub mod act;
 pub mod agent;
