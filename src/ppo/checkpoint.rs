@@ -305,7 +305,7 @@ pub fn load_model(dir: &Path, device: &Device) -> Result<(ActorCritic, Meta)> {
 ///
 /// # Errors
 /// [`Error::Checkpoint`] naming `path` when it is missing or does not fit.
-pub fn load_optim(
+fn load_optim(
     optim: burn::optim::ModuleOptimizer,
     path: &Path,
 ) -> Result<burn::optim::ModuleOptimizer> {
@@ -313,8 +313,8 @@ pub fn load_optim(
 }
 
 /// A warm start (`[init]`, `adr-train --init`): the weights of `init.checkpoint`, which must
-/// hold a network of `policy` on `n_debris` debris, and, when `init.optimizer` is `carried`,
-/// the path of its Adam state (checked to exist).
+/// hold a network of `policy` on `n_debris` debris, and `optim` as it is (`fresh`) or with the
+/// checkpoint's Adam state loaded into it (`carried`).
 ///
 /// # Errors
 /// [`Error::Checkpoint`] naming the file: a checkpoint that does not load, another network
@@ -324,7 +324,8 @@ pub fn load_init(
     policy: &PolicyConfig,
     n_debris: usize,
     device: &Device,
-) -> Result<(ActorCritic, Option<PathBuf>)> {
+    optim: burn::optim::ModuleOptimizer,
+) -> Result<(ActorCritic, burn::optim::ModuleOptimizer)> {
     let dir = resolve(&init.checkpoint)?;
     let (model, meta) = load_model(&dir, device)?;
     if &meta.policy != policy || meta.env.n_debris != n_debris {
@@ -338,7 +339,7 @@ pub fn load_init(
         ));
     }
     let optim = match init.optimizer {
-        InitOptimizer::Fresh => None,
+        InitOptimizer::Fresh => optim,
         InitOptimizer::Carried => {
             let op = dir.join("optim.bpk");
             if !op.is_file() {
@@ -348,7 +349,7 @@ pub fn load_init(
                      latest/ has one; best/ and distilled checkpoints do not)",
                 ));
             }
-            Some(op)
+            load_optim(optim, &op)?
         }
     };
     Ok((model, optim))

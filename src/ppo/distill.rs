@@ -37,7 +37,7 @@ use crate::ppo::metrics::{MetricsWriter, progress_message};
 use crate::ppo::model::ActorCritic;
 use crate::ppo::run_dir;
 use crate::ppo::train::{evaluate_policy, forward_cpu, write_run_config};
-use crate::ppo::update::{clip_global_norm, param_ids};
+use crate::ppo::update::{clip_global_norm, ensure_finite, param_ids};
 
 /// The `[distill]` section of a training config: when present, `adr-train` distils the expert
 /// instead of running PPO.
@@ -280,8 +280,14 @@ fn permute_row(obs: &[f32], mask: &[bool], perm: &[usize], o: &mut Vec<f32>, m: 
         o.extend_from_slice(&obs[head + per * p..head + per * (p + 1)]);
     }
     o.extend_from_slice(&obs[head + per * n..]);
-    m.extend(perm.iter().map(|&p| mask[p]));
-    m.push(mask[n]);
+    permute_actions(mask, perm, m);
+}
+
+/// Append a row indexed by action (mask bits, a search's distribution) with debris `perm[j]`'s
+/// entry moved to slot `j` (the refuel entry, last, stays).
+fn permute_actions<T: Copy>(row: &[T], perm: &[usize], out: &mut Vec<T>) {
+    out.extend(perm.iter().map(|&p| row[p]));
+    out.push(row[perm.len()]);
 }
 
 struct Episode {
@@ -426,6 +432,8 @@ fn train_round(
     let n_debris = cfg.env.n_debris;
     let mut perm: Vec<usize> = (0..n_debris).collect();
     let (mut ce_sum, mut vl_sum, mut batches) = (0.0f64, 0.0f64, 0usize);
+    // train toward the search's distributions when the dataset holds them
+    let soft = !data.targets.is_empty();
     for epoch in 0..dc.epochs {
         idx.shuffle(rng);
         let last = epoch + 1 == dc.epochs;
@@ -435,7 +443,6 @@ fn train_round(
             let mut m = Vec::with_capacity(b * na);
             let mut l = Vec::with_capacity(b);
             let mut r = Vec::with_capacity(b);
-            let soft = !data.targets.is_empty();
             let mut t = Vec::with_capacity(if soft { b * na } else { 0 });
             for &i in chunk {
                 let (obs, mask) = (
@@ -446,9 +453,7 @@ fn train_round(
                     perm.shuffle(rng);
                     permute_row(obs, mask, &perm, &mut o, &mut m);
                     if soft {
-                        let row = &data.targets[i * na..(i + 1) * na];
-                        t.extend(perm.iter().map(|&p| row[p]));
-                        t.push(row[n_debris]);
+                        permute_actions(&data.targets[i * na..(i + 1) * na], &perm, &mut t);
                     }
                     let lab = data.labels[i] as usize;
                     l.push(if lab < n_debris {
@@ -524,7 +529,6 @@ pub fn distill(
         .clone()
         .ok_or_else(|| Error::config("distill", "the config has no [distill] section"))?;
     dc.validate()?;
-    expert.check(&cfg.env)?;
     let envs = dc.env_configs(&cfg.env);
     for e in &envs {
         expert.check(e)?;
@@ -560,11 +564,7 @@ pub fn distill(
         .init();
     if let Some(init) = &cfg.init {
         // warm start, as for PPO: the student begins as a compatible checkpoint
-        let (m, op) = checkpoint::load_init(init, &cfg.policy, cfg.env.n_debris, &ad)?;
-        model = m;
-        if let Some(op) = op {
-            optim = checkpoint::load_optim(optim, &op)?;
-        }
+        (model, optim) = checkpoint::load_init(init, &cfg.policy, cfg.env.n_debris, &ad, optim)?;
     }
     let ids = param_ids(&model);
     let (os, na) = (cfg.env.obs_size(), cfg.env.n_debris + 1);
@@ -598,14 +598,9 @@ pub fn distill(
         let lr = dc
             .lr_schedule
             .at(dc.learning_rate, 1.0 - round as f64 / dc.rounds as f64);
-        let (m, ce, vl) = train_round(model, &mut optim, &data, &dc, cfg, &ids, &mut rng, lr, &ad);
-        model = m;
-        if model.first_non_finite().is_some() {
-            return Err(Error::NonFinite {
-                step: round as u64,
-                message: "a network parameter is NaN or infinite".into(),
-            });
-        }
+        let (ce, vl);
+        (model, ce, vl) = train_round(model, &mut optim, &data, &dc, cfg, &ids, &mut rng, lr, &ad);
+        ensure_finite(&model, round as u64)?;
         let n = data.len();
         // 3. evaluate, log, checkpoint
         let valid_model = model.valid();

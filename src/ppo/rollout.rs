@@ -186,35 +186,21 @@ impl RolloutBuffer {
     }
 }
 
-/// Rewards, lengths and visits of the last [`EpisodeWindow::SIZE`] finished episodes.
-#[derive(Clone, Debug, Default)]
+/// Rewards, lengths and visits of the last [`EpisodeWindow::SIZE`] finished episodes, oldest
+/// first (saved in a checkpoint's trainer state as `ep_rewards`, `ep_lengths`, `ep_visits`).
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
 pub struct EpisodeWindow {
+    #[serde(rename = "ep_rewards")]
     rewards: VecDeque<f64>,
+    #[serde(rename = "ep_lengths")]
     lengths: VecDeque<usize>,
+    #[serde(rename = "ep_visits")]
     visits: VecDeque<usize>,
 }
 
 impl EpisodeWindow {
     /// Episodes kept (SB3's `stats_window_size`).
     pub const SIZE: usize = 100;
-
-    /// A window holding these episodes (as a checkpoint's trainer state stores them).
-    pub fn from_parts(rewards: &[f64], lengths: &[usize], visits: &[usize]) -> Self {
-        EpisodeWindow {
-            rewards: rewards.iter().copied().collect(),
-            lengths: lengths.iter().copied().collect(),
-            visits: visits.iter().copied().collect(),
-        }
-    }
-
-    /// The window as (rewards, lengths, visits), oldest first.
-    pub fn to_parts(&self) -> (Vec<f64>, Vec<usize>, Vec<usize>) {
-        (
-            self.rewards.iter().copied().collect(),
-            self.lengths.iter().copied().collect(),
-            self.visits.iter().copied().collect(),
-        )
-    }
 
     /// Record a finished episode, dropping the oldest beyond [`Self::SIZE`].
     pub fn push(&mut self, reward: f64, length: usize, visits: usize) {
@@ -252,7 +238,7 @@ mod tests {
     use super::*;
 
     /// The window keeps the newest 100 episodes, oldest dropped first, and round-trips through
-    /// the trainer state's parts.
+    /// the trainer state's JSON under its keys.
     #[test]
     fn episode_window_keeps_the_newest_hundred() {
         let mut w = EpisodeWindow::default();
@@ -260,14 +246,19 @@ mod tests {
         for k in 0..150 {
             w.push(k as f64, k, 2 * k);
         }
-        let (r, l, v) = w.to_parts();
+        let (r, l, v) = (&w.rewards, &w.lengths, &w.visits);
         assert_eq!(r.len(), 100);
         assert_eq!(r[0], 50.0);
         assert_eq!(l[99], 149);
         assert_eq!(v[0], 100);
         // mean of 50..=149 is 99.5
         assert_eq!(w.means(), (99.5, 99.5, 199.0));
-        let back = EpisodeWindow::from_parts(&r, &l, &v);
+        let text = serde_json::to_string(&w).unwrap();
+        for key in ["\"ep_rewards\"", "\"ep_lengths\"", "\"ep_visits\""] {
+            assert!(text.contains(key), "{text}");
+        }
+        let back: EpisodeWindow = serde_json::from_str(&text).unwrap();
         assert_eq!(back.means(), w.means());
+        assert_eq!(back.rewards, w.rewards);
     }
 }

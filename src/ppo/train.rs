@@ -35,12 +35,9 @@ pub struct TrainerState {
     pub rng: RngState,
     /// The vectorized env.
     pub venv: VecEnvSnapshot,
-    /// Rewards of the last 100 episodes.
-    pub ep_rewards: Vec<f64>,
-    /// Lengths of the last 100 episodes.
-    pub ep_lengths: Vec<usize>,
-    /// Visits of the last 100 episodes.
-    pub ep_visits: Vec<usize>,
+    /// The last 100 episodes (`ep_rewards`, `ep_lengths`, `ep_visits` in `state.json`).
+    #[serde(flatten)]
+    pub episodes: EpisodeWindow,
     /// Best held-out mean visits so far.
     pub best_eval: Option<f64>,
     /// Step of the last `latest` write.
@@ -57,9 +54,7 @@ impl TrainerState {
             iteration: 0,
             rng: RngState::capture(rng),
             venv: venv.snapshot(),
-            ep_rewards: vec![],
-            ep_lengths: vec![],
-            ep_visits: vec![],
+            episodes: EpisodeWindow::default(),
             best_eval: None,
             last_checkpoint_step: 0,
             last_eval_step: 0,
@@ -386,19 +381,13 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
         }
     } else if let Some(init) = &cfg.init {
         // warm start: the weights (and optionally the Adam state) of a compatible checkpoint
-        let (m, op) = checkpoint::load_init(init, &cfg.policy, cfg.env.n_debris, &ad)?;
-        model = m;
-        if let Some(op) = op {
-            optim = checkpoint::load_optim(optim, &op)?;
-        }
+        (model, optim) = checkpoint::load_init(init, &cfg.policy, cfg.env.n_debris, &ad, optim)?;
     }
     if !opts.resume && !opts.dry {
         run_dir::check_fresh(&run_dir, opts.overwrite)?;
         write_run_config(cfg)?;
     }
     let ids = param_ids(&model);
-    let mut episodes =
-        EpisodeWindow::from_parts(&state.ep_rewards, &state.ep_lengths, &state.ep_visits);
     let mut metrics = if opts.dry {
         None
     } else {
@@ -440,7 +429,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
             &mut rng,
             gl,
             &device,
-            &mut episodes,
+            &mut state.episodes,
         );
         state.global_step += n as u64;
         t_roll += t0.elapsed().as_secs_f64();
@@ -462,7 +451,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
         state.iteration += 1;
         iters_this_call += 1;
         // 4. log
-        last = IterationLog::new(state.global_step, &episodes, &upd, &buf, lr, t_iter);
+        last = IterationLog::new(state.global_step, &state.episodes, &upd, &buf, lr, t_iter);
         let done = state.global_step >= cfg.total_steps;
         // 5. evaluate on the held-out fields; a new best is written to best/
         let eval_due =
@@ -504,7 +493,6 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
             state.last_checkpoint_step = state.global_step;
             state.rng = RngState::capture(&rng);
             state.venv = venv.snapshot();
-            (state.ep_rewards, state.ep_lengths, state.ep_visits) = episodes.to_parts();
             let meta = meta_of(cfg, state.global_step, state.best_eval);
             checkpoint::save_resumable(&run_dir.join("latest"), &model, &meta, &optim, &state)?;
         }

@@ -312,6 +312,20 @@ pub fn sharded_grads(
     (st, g)
 }
 
+/// Check after an update that every parameter of `model` is finite.
+///
+/// # Errors
+/// [`Error::NonFinite`] at `step` (the caller's count: environment steps, rounds) otherwise.
+pub fn ensure_finite(model: &ActorCritic, step: u64) -> Result<()> {
+    match model.first_non_finite() {
+        Some(_) => Err(Error::NonFinite {
+            step,
+            message: "a network parameter is NaN or infinite".into(),
+        }),
+        None => Ok(()),
+    }
+}
+
 /// What one PPO update did.
 #[derive(Clone, Debug, Default)]
 pub struct UpdateStats {
@@ -369,12 +383,7 @@ pub fn ppo_update(
             sum.add_scaled(&st, 1.0);
         }
     }
-    if model.first_non_finite().is_some() {
-        return Err(Error::NonFinite {
-            step,
-            message: "a network parameter is NaN or infinite".into(),
-        });
-    }
+    ensure_finite(&model, step)?;
     let k = stepped.max(1) as f64;
     let mean = LossStats {
         loss: sum.loss / k,

@@ -169,8 +169,9 @@ pub struct Puct {
     q_max: f64,
     /// Statistics of the last decision.
     pub last: PuctStats,
-    /// Root visit counts of the last decision, normalised (see [`Planner::last_policy`]).
-    last_policy: Option<Vec<f32>>,
+    /// The root node of the last decision and the action played there (its visit counts are
+    /// [`Planner::last_policy`], read from the tree only when asked for).
+    decided: Option<(u32, usize)>,
 }
 
 impl Puct {
@@ -187,15 +188,15 @@ impl Puct {
             q_min: f64::INFINITY,
             q_max: f64::NEG_INFINITY,
             last: PuctStats::default(),
-            last_policy: None,
+            decided: None,
         }
     }
 
-    /// The root's visit counts per action, normalised (the played action's one-hot when no
-    /// child was visited, as when only one action is valid).
-    fn root_visits(&self, n_actions: usize, played: usize) -> Vec<f32> {
-        let mut p = vec![0.0f32; n_actions];
-        let root = &self.nodes[self.root as usize];
+    /// The visit counts per action of the children of node `root`, normalised (the played
+    /// action's one-hot when no child was visited, as when only one action is valid).
+    fn root_visits(&self, root: u32, played: usize) -> Vec<f32> {
+        let root = &self.nodes[root as usize];
+        let mut p = vec![0.0f32; root.env.n_actions()];
         for e in &root.edges {
             if e.child != NONE {
                 p[e.action] = self.nodes[e.child as usize].visits as f32;
@@ -657,10 +658,12 @@ impl Planner for Puct {
             ChaCha8Rng::seed_from_u64(self.cfg.seed ^ seed.wrapping_mul(0x9E37_79B9_7F4A_7C15));
         self.nodes.clear();
         self.root = NONE;
+        self.decided = None;
     }
 
     fn act(&mut self, env: &AdrEnv) -> Option<usize> {
         if !env.action_masks().iter().any(|&m| m) {
+            self.decided = None;
             return None;
         }
         self.last = PuctStats::default();
@@ -676,7 +679,7 @@ impl Planner for Puct {
         };
         let root = self.root;
         let a = self.nodes[root as usize].edges[k].action;
-        self.last_policy = Some(self.root_visits(env.n_actions(), a));
+        self.decided = Some((root, a));
         self.root = if self.cfg.reuse {
             self.child(root, k)
         } else {
@@ -688,6 +691,7 @@ impl Planner for Puct {
     }
 
     fn last_policy(&self) -> Option<Vec<f32>> {
-        self.last_policy.clone()
+        // the nodes stay until the next decision's root is set
+        self.decided.map(|(root, a)| self.root_visits(root, a))
     }
 }
