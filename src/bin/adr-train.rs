@@ -113,7 +113,7 @@ fn bench() -> Result<()> {
                 let iters = 2;
                 let s = dry_run(&cfg, iters)?;
                 let macs = s.model.macs();
-                let chosen = shards.resolve(batch, macs, s.model.parameters(), threads);
+                let chosen = train::shard_count(shards, batch, &s.model);
                 // 2·MACs per row forward, ×3 for forward + backward, every row of every epoch
                 let steps = cfg.ppo.n_steps * cfg.ppo.n_envs;
                 let rows = (steps * cfg.ppo.n_epochs) as f64 * iters as f64;

@@ -70,27 +70,36 @@ pub enum GradShards {
 /// How much weight reuse (forward multiply-adds per parameter: rows × MACs per row ÷
 /// parameters) one gradient shard must hold for `"auto"` to split a minibatch. A minibatch's
 /// fixed costs (summing the shards' gradients, clipping, the Adam step) scale with the
-/// parameters and do not parallelise; its row work does. For the 2×256 MLP the reuse is the row
-/// count (MACs per row ≈ parameters), so it splits from 256 rows and not at SB3's 64; the
-/// object-wise network reuses its few weights on every object, so it splits from 64 rows.
-/// Chosen from `adr-train --bench` on 2 cores (README, Speed).
+/// parameters and do not parallelise; its row work does. The object-wise network reuses its few
+/// weights on every object, so it splits from 64 rows. Chosen from `adr-train --bench` on 2
+/// cores (README, Speed).
 pub const AUTO_REUSE_PER_SHARD: usize = 128;
+
+/// The reuse one shard must hold when each shard already runs its networks on tasks of their
+/// own (the MLP's policy and value networks, [`crate::ppo::train::shard_count`]): four times
+/// [`AUTO_REUSE_PER_SHARD`]. For the 2×256 MLP the reuse is the row count (MACs per row ≈
+/// parameters), so it splits from 640 rows: one shard at SB3's 64 and up to 512, two at 2048
+/// (`adr-train --bench` on 2 cores: at 256 rows one shard was 13 % faster than two, at 2048
+/// two were 15 % faster than one).
+pub const AUTO_REUSE_PER_SPLIT_SHARD: usize = 4 * AUTO_REUSE_PER_SHARD;
 
 impl GradShards {
     /// The shard count for minibatches of `batch_size` rows of a model of `macs_per_row`
-    /// multiply-adds per row and `params` parameters, on `threads` threads.
+    /// multiply-adds per row and `params` parameters, on `threads` threads, one shard per
+    /// `reuse_per_shard` of weight reuse ([`AUTO_REUSE_PER_SHARD`] or
+    /// [`AUTO_REUSE_PER_SPLIT_SHARD`]).
     pub fn resolve(
         self,
         batch_size: usize,
-        macs_per_row: usize,
-        params: usize,
+        (macs_per_row, params): (usize, usize),
         threads: usize,
+        reuse_per_shard: usize,
     ) -> usize {
         match self {
             GradShards::Fixed(n) => n,
             GradShards::Auto => {
                 let reuse = batch_size as f64 * macs_per_row as f64 / params.max(1) as f64;
-                ((reuse / AUTO_REUSE_PER_SHARD as f64).round() as usize)
+                ((reuse / reuse_per_shard.max(1) as f64).round() as usize)
                     .clamp(1, threads.max(1))
                     .min(batch_size.max(1))
             }
@@ -476,17 +485,17 @@ mod tests {
     fn grad_shards_auto_splits_by_weight_reuse_and_threads() {
         let r = AUTO_REUSE_PER_SHARD;
         // an MLP-like model (MACs per row = parameters): the reuse is the row count
-        assert_eq!(GradShards::Auto.resolve(64, 1000, 1000, 8), 1);
-        assert_eq!(GradShards::Auto.resolve(r + r / 4, 1000, 1000, 8), 1);
-        assert_eq!(GradShards::Auto.resolve(2 * r - 2, 1000, 1000, 8), 2);
-        assert_eq!(GradShards::Auto.resolve(3 * r, 1000, 1000, 8), 3);
-        assert_eq!(GradShards::Auto.resolve(3 * r, 1000, 1000, 2), 2);
+        assert_eq!(GradShards::Auto.resolve(64, (1000, 1000), 8, r), 1);
+        assert_eq!(GradShards::Auto.resolve(r + r / 4, (1000, 1000), 8, r), 1);
+        assert_eq!(GradShards::Auto.resolve(2 * r - 2, (1000, 1000), 8, r), 2);
+        assert_eq!(GradShards::Auto.resolve(3 * r, (1000, 1000), 8, r), 3);
+        assert_eq!(GradShards::Auto.resolve(3 * r, (1000, 1000), 2, r), 2);
         // weights reused 50 times per row: 64 rows already split
-        assert_eq!(GradShards::Auto.resolve(64, 50_000, 1000, 2), 2);
+        assert_eq!(GradShards::Auto.resolve(64, (50_000, 1000), 2, r), 2);
         // never more shards than rows, never fewer than one
-        assert_eq!(GradShards::Auto.resolve(2, 10_000_000, 1, 8), 2);
-        assert_eq!(GradShards::Auto.resolve(64, 1000, 1000, 0), 1);
-        assert_eq!(GradShards::Fixed(3).resolve(64, 1, 1, 1), 3);
+        assert_eq!(GradShards::Auto.resolve(2, (10_000_000, 1), 8, r), 2);
+        assert_eq!(GradShards::Auto.resolve(64, (1000, 1000), 0, r), 1);
+        assert_eq!(GradShards::Fixed(3).resolve(64, (1, 1), 1, r), 3);
     }
 
     #[test]

@@ -19,7 +19,7 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use burn::module::Module;
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::GradientsParams;
 use burn::tensor::{Bool, Int, Tensor, TensorData};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
@@ -559,9 +559,7 @@ pub fn distill(
 
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let mut model = ActorCritic::new(&cfg.policy, cfg.env.n_debris, &mut rng, &ad)?;
-    let mut optim = AdamConfig::new()
-        .with_epsilon(cfg.ppo.adam_eps as f32)
-        .init();
+    let mut optim = crate::ppo::adam::optimizer(cfg.ppo.adam_eps, cfg.backend);
     if let Some(init) = &cfg.init {
         // warm start, as for PPO: the student begins as a compatible checkpoint
         (model, optim) = checkpoint::load_init(init, &cfg.policy, cfg.env.n_debris, &ad, optim)?;

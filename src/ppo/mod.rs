@@ -8,8 +8,14 @@
 //! TensorBoard, the progress line), evaluates on held-out fields, and checkpoints
 //! ([`checkpoint::save_resumable`]). [`distill::distill`] teaches the same networks a search
 //! planner (DAgger) with the same checkpoint, metrics and evaluation steps.
+//!
+//! Speed on the CPU: the MLP's policy and value networks compute their gradients on two
+//! threads at once ([`update::sharded_grads`]), the Adam step is one loop per parameter
+//! ([`adam::FusedAdam`], burn's Adam bit for bit), and burn's matmul uses AVX-512 where the CPU
+//! has it (burn's `x86-v4` feature, detected at run time).
 
 pub mod act;
+pub mod adam;
 pub mod agent;
 pub mod checkpoint;
 pub mod config;

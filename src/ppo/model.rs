@@ -132,8 +132,8 @@ impl Mlp {
 /// The study's actor-critic: separate policy and value MLPs over the flat observation.
 #[derive(Module, Debug)]
 pub struct MlpActorCritic {
-    pi: Mlp,
-    vf: Mlp,
+    pub(crate) pi: Mlp,
+    pub(crate) vf: Mlp,
     obs_size: usize,
     n_actions: usize,
 }
@@ -406,6 +406,16 @@ impl ActorCritic {
         match self {
             ActorCritic::Mlp(m) => m.pi.macs() + m.vf.macs(),
             ActorCritic::Objectwise(m) => m.macs(),
+        }
+    }
+
+    /// How many networks of this model one gradient computation runs at once: 2 for the MLP
+    /// (separate policy and value networks, on two tasks), 1 for the object-wise network
+    /// (one shared trunk).
+    pub fn concurrent_networks(&self) -> usize {
+        match self {
+            ActorCritic::Mlp(_) => 2,
+            ActorCritic::Objectwise(_) => 1,
         }
     }
 

@@ -6,8 +6,8 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
+use crate::ppo::adam;
 use burn::module::Module;
-use burn::optim::AdamConfig;
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -16,7 +16,9 @@ use serde::{Deserialize, Serialize};
 use crate::env::{AdrEnv, DebrisField, RngState, Scenario, VecEnv, VecEnvSnapshot, case_seed};
 use crate::error::{Error, Result, write_atomic};
 use crate::ppo::checkpoint::{self, Meta};
-use crate::ppo::config::{EVAL_SEED_BASE, GradShards, TrainConfig};
+use crate::ppo::config::{
+    AUTO_REUSE_PER_SHARD, AUTO_REUSE_PER_SPLIT_SHARD, EVAL_SEED_BASE, GradShards, TrainConfig,
+};
 use crate::ppo::dist::argmax_row;
 use crate::ppo::metrics::{MetricsWriter, progress_message};
 use crate::ppo::model::ActorCritic;
@@ -302,6 +304,24 @@ pub fn read_run_config(run_dir: &Path) -> Result<TrainConfig> {
     TrainConfig::from_toml(&text, &p)
 }
 
+/// The row-block count `shards` gives for minibatches of `batch_size` rows of `model` on this
+/// machine's threads. A model whose networks already run on tasks of their own (the MLP's policy
+/// and value networks, [`ActorCritic::concurrent_networks`]) splits its rows only from
+/// [`AUTO_REUSE_PER_SPLIT_SHARD`] of weight reuse per block, others from [`AUTO_REUSE_PER_SHARD`].
+pub fn shard_count(shards: GradShards, batch_size: usize, model: &ActorCritic) -> usize {
+    let per_shard = if model.concurrent_networks() > 1 {
+        AUTO_REUSE_PER_SPLIT_SHARD
+    } else {
+        AUTO_REUSE_PER_SHARD
+    };
+    shards.resolve(
+        batch_size,
+        (model.macs(), model.parameters()),
+        rayon::current_num_threads(),
+        per_shard,
+    )
+}
+
 /// `cfg` with `ppo.grad_shards = "auto"` replaced by the count [`GradShards::resolve`] gives for
 /// `model` on this machine's threads (said on stderr when `tell`), and that count.
 pub fn with_shards_resolved(
@@ -312,17 +332,15 @@ pub fn with_shards_resolved(
     let mut c = cfg.clone();
     let threads = rayon::current_num_threads();
     let (macs, params) = (model.macs(), model.parameters());
-    let n = c
-        .ppo
-        .grad_shards
-        .resolve(c.ppo.batch_size, macs, params, threads);
+    let n = shard_count(c.ppo.grad_shards, c.ppo.batch_size, model);
     if c.ppo.grad_shards == GradShards::Auto {
         if tell {
             eprintln!(
                 "adr-train: grad_shards \"auto\" = {n} (minibatch {} rows × {:.2} MMAC per row \
-                 over {params} parameters, {threads} threads)",
+                 over {params} parameters, {threads} threads, {} network(s) stepped at once)",
                 c.ppo.batch_size,
-                macs as f64 / 1e6
+                macs as f64 / 1e6,
+                model.concurrent_networks()
             );
         }
         c.ppo.grad_shards = GradShards::Fixed(n);
@@ -359,7 +377,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
     let cfg = &resolved;
     let p = &cfg.ppo;
     let run_dir: PathBuf = cfg.run_dir.clone();
-    let mut optim = AdamConfig::new().with_epsilon(p.adam_eps as f32).init();
+    let mut optim = adam::optimizer(p.adam_eps, cfg.backend);
     let mut venv = VecEnv::new(&cfg.env, p.n_envs, cfg.seed.wrapping_add(1))?;
     let mut state = TrainerState::fresh(&rng, &venv);
     // held until this call returns: a second trainer on the directory is refused
@@ -527,4 +545,40 @@ pub(crate) fn progress_bar(total: u64, position: u64) -> indicatif::ProgressBar 
     );
     b.set_position(position);
     b
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ppo::config::{PolicyConfig, PolicyKind};
+    use rand::SeedableRng;
+
+    /// On 2 threads the MLP (its two networks already on two tasks) keeps one row block up to
+    /// 512 rows and splits at 2048; the object-wise network splits from SB3's 64 rows; a fixed
+    /// count is kept as it is.
+    #[test]
+    fn auto_shards_follow_the_network_and_the_minibatch() {
+        let d = crate::ppo::default_device();
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let mlp = ActorCritic::new(&PolicyConfig::default(), 50, &mut rng, &d).unwrap();
+        let ow = PolicyConfig {
+            kind: PolicyKind::Objectwise,
+            ..Default::default()
+        };
+        let ow = ActorCritic::new(&ow, 50, &mut rng, &d).unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let auto = |b, m: &ActorCritic| shard_count(GradShards::Auto, b, m);
+            assert_eq!(
+                [64, 256, 512, 2048].map(|b| auto(b, &mlp)),
+                [1, 1, 1, 2],
+                "MLP"
+            );
+            assert_eq!([64, 2048].map(|b| auto(b, &ow)), [2, 2], "object-wise");
+            assert_eq!(shard_count(GradShards::Fixed(3), 64, &mlp), 3);
+        });
+    }
 }

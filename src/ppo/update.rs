@@ -10,8 +10,21 @@ use rand_chacha::ChaCha8Rng;
 use crate::error::{Error, Result};
 use crate::ppo::config::PpoConfig;
 use crate::ppo::dist::{entropy, masked_log_probs};
-use crate::ppo::model::ActorCritic;
+use crate::ppo::model::{ActorCritic, MlpActorCritic};
 use crate::ppo::rollout::RolloutBuffer;
+
+/// Call the const-generic `f::<D>(args)` for a runtime rank 1–4.
+macro_rules! by_rank {
+    ($r:expr, $f:ident($($a:expr),*)) => {
+        match $r {
+            1 => $f::<1>($($a),*),
+            2 => $f::<2>($($a),*),
+            3 => $f::<3>($($a),*),
+            4 => $f::<4>($($a),*),
+            r => panic!("parameter rank {r}"),
+        }
+    };
+}
 
 /// A minibatch on the CPU, flat and row-major.
 #[derive(Clone, Debug, Default)]
@@ -132,6 +145,76 @@ impl Loss {
     }
 }
 
+/// The policy's terms of the PPO loss on a minibatch: clipped surrogate, −mean entropy,
+/// approximate KL and clip fraction (tensors of one element).
+pub struct PolicyTerms {
+    /// Clipped surrogate loss.
+    pub policy_gradient: Tensor<1>,
+    /// −mean entropy.
+    pub entropy: Tensor<1>,
+    /// mean((r − 1) − ln r).
+    pub approx_kl: Tensor<1>,
+    /// Fraction of |r − 1| > clip.
+    pub clip_fraction: Tensor<1>,
+}
+
+/// The policy's terms from its logits `[n, A]` on a minibatch.
+pub fn policy_terms(
+    logits: Tensor<2>,
+    mb: &Minibatch,
+    clip_range: f64,
+    device: &Device,
+) -> PolicyTerms {
+    let n = mb.len();
+    let na = mb.masks.len() / n;
+    let valid = Tensor::<2, Bool>::from_data(TensorData::new(mb.masks.clone(), [n, na]), device);
+    let actions = Tensor::<2, Int>::from_data(TensorData::new(mb.actions.clone(), [n, 1]), device);
+    let f1 = |v: &[f32]| Tensor::<1>::from_data(TensorData::new(v.to_vec(), [n]), device);
+    let old_lp = f1(&mb.old_log_probs);
+    let adv = f1(&mb.advantages);
+
+    let lp_all = masked_log_probs(logits, valid.clone()); // [n, A]
+    let lp = lp_all.clone().gather(1, actions).flatten::<1>(0, 1); // [n]
+    let ent = entropy(lp_all, valid); // [n]
+    let log_ratio = lp - old_lp;
+    let ratio = log_ratio.clone().exp();
+    let c = clip_range as f32;
+    let surr1 = adv.clone() * ratio.clone();
+    let surr2 = adv * ratio.clone().clamp(1.0 - c, 1.0 + c);
+    let pg = surr1.min_pair(surr2).mean().neg();
+    let el = ent.mean().neg();
+    let ratio_d = ratio.detach();
+    let approx_kl = ((ratio_d.clone() - 1.0) - log_ratio.detach()).mean();
+    let clip_fraction = (ratio_d - 1.0).abs().greater_elem(c).float().mean();
+    PolicyTerms {
+        policy_gradient: pg,
+        entropy: el,
+        approx_kl,
+        clip_fraction,
+    }
+}
+
+/// The value loss from the values `[n]` on a minibatch: MSE of the returns and the
+/// (optionally clipped, `clip_range_vf`) values.
+pub fn value_term(
+    values: Tensor<1>,
+    mb: &Minibatch,
+    cfg: &PpoConfig,
+    device: &Device,
+) -> Tensor<1> {
+    let n = mb.len();
+    let f1 = |v: &[f32]| Tensor::<1>::from_data(TensorData::new(v.to_vec(), [n]), device);
+    let returns = f1(&mb.returns);
+    let v_pred = match cfg.clip_range_vf {
+        Some(cv) => {
+            let old_v = f1(&mb.old_values);
+            old_v.clone() + (values - old_v).clamp(-(cv as f32), cv as f32)
+        }
+        None => values,
+    };
+    (returns - v_pred).square().mean()
+}
+
 /// The PPO loss from the network's outputs on a minibatch.
 ///
 /// # Shapes
@@ -144,44 +227,18 @@ pub fn loss_from_outputs(
     clip_range: f64,
     device: &Device,
 ) -> Loss {
-    let n = mb.len();
-    let na = mb.masks.len() / n;
-    let valid = Tensor::<2, Bool>::from_data(TensorData::new(mb.masks.clone(), [n, na]), device);
-    let actions = Tensor::<2, Int>::from_data(TensorData::new(mb.actions.clone(), [n, 1]), device);
-    let f1 = |v: &[f32]| Tensor::<1>::from_data(TensorData::new(v.to_vec(), [n]), device);
-    let old_lp = f1(&mb.old_log_probs);
-    let adv = f1(&mb.advantages);
-    let returns = f1(&mb.returns);
-    let old_v = f1(&mb.old_values);
-
-    let lp_all = masked_log_probs(logits, valid.clone()); // [n, A]
-    let lp = lp_all.clone().gather(1, actions).flatten::<1>(0, 1); // [n]
-    let ent = entropy(lp_all, valid); // [n]
-    let log_ratio = lp - old_lp;
-    let ratio = log_ratio.clone().exp();
-    let c = clip_range as f32;
-    let surr1 = adv.clone() * ratio.clone();
-    let surr2 = adv * ratio.clone().clamp(1.0 - c, 1.0 + c);
-    let pg = surr1.min_pair(surr2).mean().neg();
-    let v_pred = match cfg.clip_range_vf {
-        Some(cv) => old_v.clone() + (values - old_v).clamp(-(cv as f32), cv as f32),
-        None => values,
-    };
-    let vl = (returns - v_pred).square().mean();
-    let el = ent.mean().neg();
-    let total = pg.clone()
-        + el.clone().mul_scalar(cfg.ent_coef as f32)
+    let pt = policy_terms(logits, mb, clip_range, device);
+    let vl = value_term(values, mb, cfg, device);
+    let total = pt.policy_gradient.clone()
+        + pt.entropy.clone().mul_scalar(cfg.ent_coef as f32)
         + vl.clone().mul_scalar(cfg.vf_coef as f32);
-    let ratio_d = ratio.detach();
-    let approx_kl = ((ratio_d.clone() - 1.0) - log_ratio.detach()).mean();
-    let clip_fraction = (ratio_d - 1.0).abs().greater_elem(c).float().mean();
     Loss {
         total,
-        policy_gradient: pg,
+        policy_gradient: pt.policy_gradient,
         value: vl,
-        entropy: el,
-        approx_kl,
-        clip_fraction,
+        entropy: pt.entropy,
+        approx_kl: pt.approx_kl,
+        clip_fraction: pt.clip_fraction,
     }
 }
 
@@ -193,11 +250,78 @@ pub fn ppo_loss(
     clip_range: f64,
     device: &Device,
 ) -> Loss {
+    let (logits, values) = model.forward(obs_tensor(mb, device));
+    loss_from_outputs(logits, values, mb, cfg, clip_range, device)
+}
+
+/// The minibatch's observations as a `[n, obs_size]` tensor.
+fn obs_tensor(mb: &Minibatch, device: &Device) -> Tensor<2> {
     let n = mb.len();
     let os = mb.obs.len() / n;
-    let obs = Tensor::<2>::from_data(TensorData::new(mb.obs.clone(), [n, os]), device);
-    let (logits, values) = model.forward(obs);
-    loss_from_outputs(logits, values, mb, cfg, clip_range, device)
+    Tensor::<2>::from_data(TensorData::new(mb.obs.clone(), [n, os]), device)
+}
+
+/// The values of one-element tensors (one device read for all; NaN if it fails).
+fn scalars(parts: Vec<Tensor<1>>) -> Vec<f32> {
+    let k = parts.len();
+    Tensor::cat(parts, 0)
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap_or_else(|_| vec![f32::NAN; k])
+}
+
+/// Loss statistics and gradients (of `w` × the loss) of the MLP actor-critic on `mb`, its two
+/// networks on two rayon tasks. They share no parameter, so the policy network's gradient is
+/// that of the surrogate and entropy terms alone and the value network's that of the value
+/// term alone: the same numbers, bit for bit, as one backward pass through the summed loss,
+/// in about half the time on two cores.
+fn split_grads(
+    m: &MlpActorCritic,
+    mb: &Minibatch,
+    w: f32,
+    cfg: &PpoConfig,
+    clip_range: f64,
+    device: &Device,
+) -> (LossStats, GradientsParams) {
+    let (ent_coef, vf_coef) = (cfg.ent_coef as f32, cfg.vf_coef as f32);
+    let ((pi, mut gp), (vl, mut gv)) = rayon::join(
+        || {
+            let pt = policy_terms(m.pi.forward(obs_tensor(mb, device)), mb, clip_range, device);
+            let loss = pt.policy_gradient.clone() + pt.entropy.clone().mul_scalar(ent_coef);
+            let v = scalars(vec![
+                pt.policy_gradient.detach(),
+                pt.entropy.detach(),
+                pt.approx_kl,
+                pt.clip_fraction,
+            ]);
+            (
+                v,
+                GradientsParams::from_grads(loss.mul_scalar(w).backward(), &m.pi),
+            )
+        },
+        || {
+            let values = m.vf.forward(obs_tensor(mb, device)).flatten::<1>(0, 1);
+            let vl = value_term(values, mb, cfg, device);
+            let v = scalars(vec![vl.clone().detach()])[0];
+            let loss = vl.mul_scalar(vf_coef).mul_scalar(w);
+            (v, GradientsParams::from_grads(loss.backward(), &m.vf))
+        },
+    );
+    for (id, r) in param_ids(&m.vf) {
+        by_rank!(r, add_grad(&mut gp, &mut gv, id));
+    }
+    let (pg, el) = (pi[0], pi[1]);
+    // the total as the summed tensor computes it, in f32: (pg + el·c_e) + vl·c_v
+    let total = (pg + el * ent_coef) + vl * vf_coef;
+    let st = LossStats {
+        loss: total as f64,
+        policy_gradient_loss: pg as f64,
+        value_loss: vl as f64,
+        entropy_loss: el as f64,
+        approx_kl: pi[2] as f64,
+        clip_fraction: pi[3] as f64,
+    };
+    (st, gp)
 }
 
 /// Ids and ranks of a module's float parameters.
@@ -215,19 +339,6 @@ pub fn param_ids<M: Module>(module: &M) -> Vec<(ParamId, usize)> {
     let mut v = ParamIds::default();
     module.visit(&mut v);
     v.0
-}
-
-/// Call the const-generic `f::<D>(args)` for a runtime rank 1–4.
-macro_rules! by_rank {
-    ($r:expr, $f:ident($($a:expr),*)) => {
-        match $r {
-            1 => $f::<1>($($a),*),
-            2 => $f::<2>($($a),*),
-            3 => $f::<3>($($a),*),
-            4 => $f::<4>($($a),*),
-            r => panic!("parameter rank {r}"),
-        }
-    };
 }
 
 impl Minibatch {
@@ -263,7 +374,10 @@ fn add_grad<const D: usize>(into: &mut GradientsParams, from: &mut GradientsPara
 /// parameter ids, separate graphs). Every loss term is a mean over rows, so block `k` of `n_k`
 /// rows is weighted by `n_k / n` and the summed gradients equal the whole minibatch's, up to
 /// float summation order. The split depends only on `mb.len()` and `shards`, never on the
-/// thread count, so runs stay reproducible across machines. Normalise advantages before.
+/// thread count, so runs stay reproducible across machines. Within a block, the MLP's policy
+/// and value networks are differentiated on two tasks at once (they share no parameter; the
+/// gradients equal one backward pass through the summed loss bit for bit). Normalise
+/// advantages before.
 pub fn sharded_grads(
     model: &ActorCritic,
     mb: &Minibatch,
@@ -277,6 +391,10 @@ pub fn sharded_grads(
     let shards = shards.clamp(1, n.max(1));
     let one = |m: &ActorCritic, part: &Minibatch| {
         let w = part.len() as f32 / n as f32;
+        if let ActorCritic::Mlp(mlp) = m {
+            let (st, g) = split_grads(mlp, part, w, cfg, clip_range, device);
+            return (st, g, w as f64);
+        }
         let loss = ppo_loss(m, part, cfg, clip_range, device);
         let st = loss.stats();
         let grads = loss.total.mul_scalar(w).backward();
@@ -569,6 +687,74 @@ mod tests {
         let mut v = vec![1.0f32, 2.0, 3.0];
         normalize(&mut v);
         assert!((v[0] + 1.0).abs() < 1e-6 && v[1].abs() < 1e-6 && (v[2] - 1.0).abs() < 1e-6);
+    }
+
+    /// A minibatch of `n` random rows for the 50-debris MLP (odd masks, normalised advantages).
+    fn random_minibatch(n: usize, rng: &mut rand_chacha::ChaCha8Rng) -> Minibatch {
+        use rand::Rng;
+        let (os, na) = (626usize, 51usize);
+        let mut mb = Minibatch {
+            obs: (0..n * os).map(|_| rng.random::<f32>()).collect(),
+            actions: (0..n).map(|i| (i % na) as i64).collect(),
+            masks: (0..n * na)
+                .map(|j| j % na == (j / na) % na || j % 3 != 0)
+                .collect(),
+            old_log_probs: (0..n).map(|_| -3.0 - rng.random::<f32>()).collect(),
+            old_values: (0..n).map(|_| rng.random::<f32>()).collect(),
+            advantages: (0..n).map(|_| rng.random::<f32>() - 0.5).collect(),
+            returns: (0..n).map(|_| rng.random::<f32>()).collect(),
+        };
+        normalize(&mut mb.advantages);
+        mb
+    }
+
+    fn grad_vec(g: &GradientsParams, id: ParamId, r: usize) -> Vec<f32> {
+        fn get<const D: usize>(g: &GradientsParams, id: ParamId) -> Vec<f32> {
+            g.get::<D>(id)
+                .unwrap()
+                .into_data()
+                .try_to_vec::<f32>()
+                .unwrap()
+        }
+        by_rank!(r, get(g, id))
+    }
+
+    #[test]
+    fn the_mlp_split_equals_one_backward_pass_through_the_summed_loss() {
+        use crate::ppo::config::PolicyConfig;
+        use rand::SeedableRng;
+        let d = dev().autodiff();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let model = ActorCritic::new(&PolicyConfig::default(), 50, &mut rng, &d).unwrap();
+        assert!(matches!(model, ActorCritic::Mlp(_)));
+        let mb = random_minibatch(24, &mut rng);
+        let ids = param_ids(&model);
+        assert_eq!(
+            ids.len(),
+            12,
+            "weight and bias of 3 layers in each of 2 networks"
+        );
+        for clip_vf in [None, Some(0.3)] {
+            let cfg = PpoConfig {
+                ent_coef: 0.01,
+                vf_coef: 0.7,
+                clip_range_vf: clip_vf,
+                ..Default::default()
+            };
+            // the reference: the summed loss of both networks, one backward pass
+            let loss = ppo_loss(&model, &mb, &cfg, 0.2, &d);
+            let want = loss.stats();
+            let g_ref = GradientsParams::from_grads(loss.total.backward(), &model);
+            let (got, g) = sharded_grads(&model, &mb, 1, &ids, &cfg, 0.2, &d);
+            assert_eq!(got, want, "loss statistics, clip_range_vf {clip_vf:?}");
+            for &(id, r) in &ids {
+                assert_eq!(
+                    grad_vec(&g, id, r),
+                    grad_vec(&g_ref, id, r),
+                    "parameter {id:?}"
+                );
+            }
+        }
     }
 
     #[test]
