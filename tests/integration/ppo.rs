@@ -105,12 +105,7 @@ fn resume_equals_an_uninterrupted_run() {
     // resumed run uses that count on any machine
     assert_eq!(cb.ppo.grad_shards, adr::ppo::GradShards::Auto);
     let m = &first.model;
-    let n = adr::ppo::GradShards::Auto.resolve(
-        64,
-        m.macs(),
-        m.parameters(),
-        rayon::current_num_threads(),
-    );
+    let n = adr::ppo::train::shard_count(adr::ppo::GradShards::Auto, 64, m);
     assert_eq!(cfg.ppo.grad_shards, adr::ppo::GradShards::Fixed(n));
     let rest = train(
         &cfg,
