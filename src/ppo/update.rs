@@ -760,23 +760,11 @@ mod tests {
     #[test]
     fn sharded_gradients_equal_the_whole_minibatch_gradient() {
         use crate::ppo::config::PolicyConfig;
-        use rand::{Rng, SeedableRng};
+        use rand::SeedableRng;
         let d = dev().autodiff();
-        let (os, na, n) = (626usize, 51usize, 37usize); // odd n: unequal blocks
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         let model = ActorCritic::new(&PolicyConfig::default(), 50, &mut rng, &d).unwrap();
-        let mut mb = Minibatch {
-            obs: (0..n * os).map(|_| rng.random::<f32>()).collect(),
-            actions: (0..n).map(|i| (i % na) as i64).collect(),
-            masks: (0..n * na)
-                .map(|j| j % na == (j / na) % na || j % 3 != 0)
-                .collect(),
-            old_log_probs: (0..n).map(|_| -3.0 - rng.random::<f32>()).collect(),
-            old_values: (0..n).map(|_| rng.random::<f32>()).collect(),
-            advantages: (0..n).map(|_| rng.random::<f32>() - 0.5).collect(),
-            returns: (0..n).map(|_| rng.random::<f32>()).collect(),
-        };
-        normalize(&mut mb.advantages);
+        let mb = random_minibatch(37, &mut rng); // odd n: unequal blocks
         let cfg = PpoConfig {
             ent_coef: 0.01,
             ..Default::default()
@@ -795,18 +783,8 @@ mod tests {
             ] {
                 assert!((a - b).abs() < 1e-5, "{shards} shards: {a} vs {b}");
             }
-            let flat = |g: &GradientsParams, id: ParamId, r: usize| -> Vec<f32> {
-                fn get<const D: usize>(g: &GradientsParams, id: ParamId) -> Vec<f32> {
-                    g.get::<D>(id)
-                        .unwrap()
-                        .into_data()
-                        .try_to_vec::<f32>()
-                        .unwrap()
-                }
-                by_rank!(r, get(g, id))
-            };
             for &(id, r) in &ids {
-                let (a, b) = (flat(&g1, id, r), flat(&g2, id, r));
+                let (a, b) = (grad_vec(&g1, id, r), grad_vec(&g2, id, r));
                 let scale = a.iter().fold(1e-6f32, |m, x| m.max(x.abs()));
                 for (x, y) in a.iter().zip(&b) {
                     assert!((x - y).abs() <= 1e-4 * scale, "{shards} shards: {x} vs {y}");
