@@ -119,21 +119,14 @@ impl LossStats {
 impl Loss {
     /// Read the scalars (one device read for all six).
     pub fn stats(&self) -> LossStats {
-        let all = Tensor::cat(
-            vec![
-                self.total.clone().detach(),
-                self.policy_gradient.clone().detach(),
-                self.value.clone().detach(),
-                self.entropy.clone().detach(),
-                self.approx_kl.clone(),
-                self.clip_fraction.clone(),
-            ],
-            0,
-        );
-        let v: Vec<f32> = all
-            .into_data()
-            .try_to_vec::<f32>()
-            .unwrap_or_else(|_| vec![f32::NAN; 6]);
+        let v = scalars(vec![
+            self.total.clone().detach(),
+            self.policy_gradient.clone().detach(),
+            self.value.clone().detach(),
+            self.entropy.clone().detach(),
+            self.approx_kl.clone(),
+            self.clip_fraction.clone(),
+        ]);
         LossStats {
             loss: v[0] as f64,
             policy_gradient_loss: v[1] as f64,
@@ -279,6 +272,7 @@ fn split_grads(
     m: &MlpActorCritic,
     mb: &Minibatch,
     w: f32,
+    ids: &[(ParamId, usize)],
     cfg: &PpoConfig,
     clip_range: f64,
     device: &Device,
@@ -307,7 +301,8 @@ fn split_grads(
             (v, GradientsParams::from_grads(loss.backward(), &m.vf))
         },
     );
-    for (id, r) in param_ids(&m.vf) {
+    // the value network's gradients join the policy network's (ids absent from `gv` are skipped)
+    for &(id, r) in ids {
         by_rank!(r, add_grad(&mut gp, &mut gv, id));
     }
     let (pg, el) = (pi[0], pi[1]);
@@ -392,7 +387,7 @@ pub fn sharded_grads(
     let one = |m: &ActorCritic, part: &Minibatch| {
         let w = part.len() as f32 / n as f32;
         if let ActorCritic::Mlp(mlp) = m {
-            let (st, g) = split_grads(mlp, part, w, cfg, clip_range, device);
+            let (st, g) = split_grads(mlp, part, w, ids, cfg, clip_range, device);
             return (st, g, w as f64);
         }
         let loss = ppo_loss(m, part, cfg, clip_range, device);
