@@ -55,7 +55,7 @@ pub const PLANNERS: [(&str, &str); 14] = [
     ),
     (
         "beam",
-        "beam search over partial plans; width=16, top_k=0 (all), dedup=true, base=greedy-ratio|greedy-dv|greedy-time, policy=CHECKPOINT (network completions instead of base)",
+        "beam search over partial plans; width=16, top_k=0 (all), dedup=true, base=greedy-ratio|greedy-dv|greedy-time, policy=CHECKPOINT (network completions instead of base), polish=0 (local search on the best plan: changed plans replayed), kick=3 (most actions a ruin-and-recreate kick removes)",
     ),
     (
         "policy-rollout",
@@ -483,11 +483,15 @@ impl Registry {
                 )?;
                 let net = self.net(&mut p, false)?;
                 let base = net.clone().map_or(BaseSpec::Greedy(score), BaseSpec::Net);
+                let polish = p.count("polish", d.polish, 0)?;
+                let kick = p.count("kick", d.kick, 0)?;
                 let cfg = BeamConfig {
                     width,
                     top_k,
                     dedup,
                     base,
+                    polish,
+                    kick,
                 };
                 with_net(
                     FnFactory::new(p.finish()?, move || Box::new(Beam::new(cfg.clone()))),

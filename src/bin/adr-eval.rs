@@ -55,6 +55,10 @@ enum Cmd {
         /// The file to write.
         #[arg(long, default_value = "results/best_known.csv")]
         out: PathBuf,
+        /// Then improve each case's plan by local search with this many replayed plans (the
+        /// `polish` of `beam`; about 4 µs each), on all cores.
+        #[arg(long, default_value_t = 0)]
+        polish: usize,
     },
 }
 
@@ -446,14 +450,36 @@ fn merge(
     Ok(())
 }
 
-fn best_known(dirs: &[PathBuf], seed: u64, debris: usize, out: &std::path::Path) -> Result<()> {
+fn best_known(
+    dirs: &[PathBuf],
+    seed: u64,
+    debris: usize,
+    out: &std::path::Path,
+    polish: usize,
+) -> Result<()> {
     let mut all = Vec::new();
     for d in dirs {
         let p = d.join("cases.csv");
         all.extend(report::read_cases_csv(&p).with_context(|| format!("reading {}", p.display()))?);
     }
-    let rows = eval::best::best_of(&all, |k| adr::env::case_seed(seed, k as u64), debris);
+    let mut rows = eval::best::best_of(&all, |k| adr::env::case_seed(seed, k as u64), debris);
     let env = adr::env::EnvConfig::default();
+    if polish > 0 {
+        let improve = |e: &adr::env::AdrEnv, actions: Vec<usize>, reward: f64, seed: u64| {
+            let cfg = adr::search::local::LocalConfig {
+                evals: polish,
+                seed,
+                ..Default::default()
+            };
+            let (p, _) =
+                adr::search::local::improve(e, adr::search::Plan { actions, reward }, &cfg);
+            (p.actions, p.reward)
+        };
+        let how = format!("polish={polish}");
+        let n =
+            eval::best::polish(&mut rows, &env, &how, &improve).context("polishing the plans")?;
+        println!("local search improved {n} of {} plans", rows.len());
+    }
     eval::best::verify(&rows, &env).context("checking the plans by replay")?;
     eval::best::write_csv(out, &rows).with_context(|| format!("writing {}", out.display()))?;
     for s in report::first_seen(rows.iter().map(|r| r.scenario.as_str())) {
@@ -499,7 +525,8 @@ fn main() {
             seed,
             debris,
             out,
-        }) => best_known(&dirs, seed, debris, &out),
+            polish,
+        }) => best_known(&dirs, seed, debris, &out, polish),
         Some(Cmd::Curves(c)) => curves(&c),
         None => run(cli.run),
     };

@@ -11,6 +11,7 @@ pub mod config;
 pub mod field;
 pub mod formulas;
 pub(crate) mod helper;
+pub mod replay;
 pub mod row;
 pub mod sweep;
 pub mod transfer;
@@ -23,6 +24,7 @@ use rand_chacha::ChaCha8Rng;
 
 pub use config::{EnvConfig, Mission, Physics, Randomization, Scenario};
 pub use field::{DebrisField, case_seed};
+pub use replay::Replay;
 pub use row::{FieldTables, Transfer};
 pub use transfer::PlaneMode;
 pub use vec_env::{EpisodeStats, VecEnv, VecEnvSnapshot};

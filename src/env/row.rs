@@ -342,6 +342,54 @@ impl Row {
         }
     }
 
+    /// The option [`evaluate`](Self::evaluate) picks when one fits, else `None`: the same
+    /// choice (the fitting options in index order, the same tie rule), without the phase terms
+    /// of options whose Δv or fixed time alone does not fit (plan replays, which need only the
+    /// option taken).
+    #[inline]
+    pub fn pick_feasible(
+        &self,
+        tables: &FieldTables,
+        b: usize,
+        t_s: f64,
+        dv_rem: f64,
+        t_rem: f64,
+        extra_s: f64,
+    ) -> Option<Transfer> {
+        let c_n = tables.n_candidates();
+        let lim = Limits::new(dv_rem, t_rem, extra_s);
+        let ph = self.phase(tables, b, t_s);
+        let kappa = tables.phys.kappa;
+        let cands = &self.cands[b * c_n..(b + 1) * c_n];
+        let mut best = (f64::INFINITY, 0.0, 0.0, u16::MAX);
+        let mut consider = |idx: usize, dv: f64, dt: f64| {
+            let j = dv + kappa * dt;
+            if lim.fits(dv, dt) && j < best.0 - J_TIE_KM_S {
+                best = (j, dv, dt, idx as u16);
+            }
+        };
+        // a duration is its fixed part plus non-negative waits, so `fixed_t` alone can rule out
+        for (c, s) in cands.iter().enumerate() {
+            if s.dv_a <= lim.dv_km_s
+                && s.fixed_t <= lim.t_s
+                && let Some(dt) = ph.dt_a(s)
+            {
+                consider(c, s.dv_a, dt);
+            }
+        }
+        for (c, s) in cands.iter().enumerate() {
+            if s.valid && s.dv_b <= lim.dv_km_s && s.fixed_t <= lim.t_s {
+                consider(c_n + c, s.dv_b, ph.dt_b(s));
+            }
+        }
+        (best.3 != u16::MAX).then_some(Transfer {
+            dv_km_s: best.1,
+            dt_s: best.2,
+            feasible: true,
+            option: best.3,
+        })
+    }
+
     /// Whether any option to target `b` fits the resources; the same test as
     /// [`evaluate`](Self::evaluate)'s `feasible`, stopping at the first option that fits.
     #[inline]

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use crate::env::{AdrEnv, DebrisField, EnvConfig, Scenario};
 use crate::error::{Error, Result, write_atomic};
 use crate::eval::report::{SummaryRow, csv_bytes, first_seen, read_rows};
-use crate::eval::{CaseResult, parse_plan};
+use crate::eval::{CaseResult, format_plan, parse_plan};
 
 /// One row of `best_known.csv`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -95,6 +95,60 @@ pub fn best_of(
     rows
 }
 
+/// The environment of row `b`'s case: `env` with the row's scenario and debris count, on the
+/// field of the row's seed, at its first state.
+fn case_env(b: &BestKnown, env: &EnvConfig) -> Result<AdrEnv> {
+    let mut cfg = env.clone();
+    cfg.scenario = Scenario::parse(&b.scenario)?;
+    cfg.n_debris = b.debris;
+    cfg.dv_max_km_s = None;
+    cfg.duration_days = None;
+    cfg.randomize = false;
+    let field = DebrisField::from_seed(b.seed, &cfg);
+    let mut e = AdrEnv::new(cfg.clone(), b.seed)?;
+    e.reset_with(&field, cfg.mission());
+    Ok(e)
+}
+
+/// A plan improver for [`polish`]: from a case's first state, a plan and its reward, and the
+/// case's seed, a plan with its reward (the input itself when nothing better is found).
+pub type Improver<'a> = dyn Fn(&AdrEnv, Vec<usize>, f64, u64) -> (Vec<usize>, f64) + Sync + 'a;
+
+/// Improve every row's plan with `improve` (the local search of `beam:polish`, passed in by the
+/// caller: this module does not know the search planners), on all cores. A row changes only
+/// when the improver returns a plan with at least as many visits and more reward; its planner
+/// becomes `<planner> + <how>`. Returns the rows changed; [`verify`] them before writing.
+///
+/// # Errors
+/// A row whose scenario is unknown or whose plan does not parse.
+pub fn polish(
+    rows: &mut [BestKnown],
+    env: &EnvConfig,
+    how: &str,
+    improve: &Improver<'_>,
+) -> Result<usize> {
+    use rayon::prelude::*;
+    let changed: Vec<bool> = rows
+        .par_iter_mut()
+        .map(|b| -> Result<bool> {
+            let e = case_env(b, env)?;
+            let (actions, reward) = improve(&e, parse_plan(&b.plan)?, b.reward, b.seed);
+            let n = b.debris;
+            let visits = actions.iter().filter(|&&a| a < n).count();
+            if visits < b.visits || reward <= b.reward + 1e-9 {
+                return Ok(false);
+            }
+            b.visits = visits;
+            b.refuels = actions.len() - visits;
+            b.reward = reward;
+            b.plan = format_plan(&actions);
+            b.planner = format!("{} + {how}", b.planner);
+            Ok(true)
+        })
+        .collect::<Result<_>>()?;
+    Ok(changed.into_iter().filter(|&c| c).count())
+}
+
 /// Replay every plan on its case (generated from its seed, on `env` with the row's scenario and
 /// debris count) and check the visits, refuels and reward it claims.
 ///
@@ -102,15 +156,7 @@ pub fn best_of(
 /// [`Error::Other`] naming the first row whose plan plays a masked action or scores otherwise.
 pub fn verify(rows: &[BestKnown], env: &EnvConfig) -> Result<()> {
     for b in rows {
-        let mut cfg = env.clone();
-        cfg.scenario = Scenario::parse(&b.scenario)?;
-        cfg.n_debris = b.debris;
-        cfg.dv_max_km_s = None;
-        cfg.duration_days = None;
-        cfg.randomize = false;
-        let field = DebrisField::from_seed(b.seed, &cfg);
-        let mut e = AdrEnv::new(cfg.clone(), b.seed)?;
-        e.reset_with(&field, cfg.mission());
+        let mut e = case_env(b, env)?;
         let (mut visits, mut refuels, mut reward) = (0, 0, 0.0);
         let where_ = || format!("best-known {} {} ({})", b.scenario, b.case, b.planner);
         for a in parse_plan(&b.plan)? {
@@ -197,7 +243,6 @@ mod tests {
     use super::*;
     use crate::baselines::{Greedy, Score};
     use crate::env::case_seed;
-    use crate::eval::format_plan;
     use crate::planner::run_episode;
 
     fn result(planner: &str, visits: usize, reward: f64, plan: &str) -> CaseResult {
@@ -265,6 +310,46 @@ mod tests {
                 .to_string()
                 .contains("not valid")
         );
+    }
+
+    #[test]
+    fn polish_keeps_only_improvements_and_labels_them() {
+        let cfg = EnvConfig::default();
+        let seed = case_seed(1000, 3);
+        let field = DebrisField::from_seed(seed, &cfg);
+        let mut env = AdrEnv::new(cfg.clone(), seed).unwrap();
+        env.reset_with(&field, cfg.mission());
+        let o = run_episode(&mut env, &mut Greedy(Score::Ratio), None);
+        let mut r = result("greedy-ratio", o.visits, o.reward, &format_plan(&o.actions));
+        r.scenario = "nominal".into();
+        r.case_index = 3;
+        r.refuels = o.refuels;
+        let rows = best_of(&[r], |k| case_seed(1000, k as u64), 50);
+        // an improver that drops the last action is worse: the row stays
+        let shorter = |_: &AdrEnv, mut p: Vec<usize>, r: f64, _: u64| {
+            p.pop();
+            (p, r - 1.0)
+        };
+        let mut same = rows.clone();
+        assert_eq!(polish(&mut same, &cfg, "drop", &shorter).unwrap(), 0);
+        assert_eq!(same, rows);
+        // one that gets the row's seed and returns a better plan (the rollout heuristic's, played
+        // on the case's env) replaces it and names itself
+        let better = |e: &AdrEnv, p: Vec<usize>, r: f64, s: u64| {
+            assert_eq!(s, seed);
+            let mut env = e.clone();
+            let o = run_episode(&mut env, &mut crate::baselines::Rollout::default(), None);
+            if o.reward > r {
+                (o.actions, o.reward)
+            } else {
+                (p, r)
+            }
+        };
+        let mut up = rows.clone();
+        assert_eq!(polish(&mut up, &cfg, "rollout", &better).unwrap(), 1);
+        assert!(up[0].visits > rows[0].visits);
+        assert_eq!(up[0].planner, "greedy-ratio + rollout");
+        verify(&up, &cfg).unwrap();
     }
 
     #[test]

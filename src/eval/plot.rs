@@ -471,19 +471,21 @@ pub fn write_learning_curves(dir: &Path, stem: &str, curves: &[Curve]) -> Result
     Ok(())
 }
 
-/// A planner label without its budget and batching parameters (`width`, `sims`, `batch`): the
-/// configurations of one curve of the quality-against-compute plot share it.
+/// A planner label without its budget and batching parameters: the configurations of one
+/// curve of the quality-against-compute plot share it. The budget is `polish` where the label
+/// has one (a beam of one width, polished for longer and longer), else `width` and `sims`.
 pub fn curve_key(label: &str) -> String {
     let Some((name, params)) = label.split_once(':') else {
         return label.to_string();
     };
+    let budgets: &[&str] = if params.split(',').any(|p| p.starts_with("polish=")) {
+        &["polish=", "batch="]
+    } else {
+        &["width=", "sims=", "batch="]
+    };
     let kept: Vec<&str> = params
         .split(',')
-        .filter(|p| {
-            !["width=", "sims=", "batch="]
-                .iter()
-                .any(|b| p.starts_with(b))
-        })
+        .filter(|p| !budgets.iter().any(|b| p.starts_with(b)))
         .collect();
     if kept.is_empty() {
         name.to_string()
@@ -557,7 +559,7 @@ where
         .label("Pareto front")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
     // one colour per planner family (the name before ':'); configurations that differ only in
-    // their budget (width, sims) or batching are joined into one curve
+    // their budget (width, sims, or polish) or batching are joined into one curve
     let fams = first_seen(
         rows.iter()
             .map(|r| r.planner.split(':').next().unwrap_or("")),
@@ -669,5 +671,14 @@ mod tests {
         );
         assert_eq!(curve_key("beam:width=4"), "beam");
         assert_eq!(curve_key("greedy-ratio"), "greedy-ratio");
+        // a polished beam's budget is its polish, at its width
+        assert_eq!(
+            curve_key("beam:width=4,top_k=8,polish=100000"),
+            "beam:width=4,top_k=8"
+        );
+        assert_eq!(
+            curve_key("beam:width=4,polish=50000,kick=5"),
+            "beam:width=4,kick=5"
+        );
     }
 }

@@ -17,11 +17,15 @@
 //! so the planner searches once, at the episode's first decision, and then
 //! replays that plan; it searches again only if the episode leaves the plan
 //! (which a deterministic environment never does).
+//!
+//! With `polish`, the best plan then goes through a [`local`](super::local) search
+//! (insertions, replacements, moves, ruin-and-recreate kicks) before it is played.
 
 use std::collections::HashMap;
 
 use crate::env::AdrEnv;
 use crate::planner::Planner;
+use crate::search::local::{self, LocalConfig, LocalStats};
 use crate::search::{Base, BaseSpec, Plan, PlanCursor, candidates, slack};
 
 /// Beam search settings.
@@ -35,6 +39,12 @@ pub struct BeamConfig {
     pub dedup: bool,
     /// The policy that completes partial plans.
     pub base: BaseSpec,
+    /// Local search on the best plan found ([`local`](super::local)): changed plans replayed
+    /// at most (0: none), and the most actions a kick removes. Its kicks are seeded by the
+    /// episode's seed.
+    pub polish: usize,
+    /// See `polish`.
+    pub kick: usize,
 }
 
 impl Default for BeamConfig {
@@ -44,6 +54,8 @@ impl Default for BeamConfig {
             top_k: 0,
             dedup: true,
             base: BaseSpec::Greedy(crate::baselines::Score::Ratio),
+            polish: 0,
+            kick: LocalConfig::default().kick,
         }
     }
 }
@@ -63,6 +75,8 @@ pub struct BeamStats {
     pub completions: usize,
     /// Children dropped as dominated duplicates.
     pub dropped: usize,
+    /// The local search on the best plan (`polish`).
+    pub polish: LocalStats,
 }
 
 /// The beam search planner.
@@ -70,6 +84,7 @@ pub struct Beam {
     cfg: BeamConfig,
     base: Base,
     cursor: Option<PlanCursor>,
+    seed: u64,
     /// Statistics of the last search.
     pub last: BeamStats,
 }
@@ -82,6 +97,7 @@ impl Beam {
             cfg,
             base,
             cursor: None,
+            seed: 0,
             last: BeamStats::default(),
         }
     }
@@ -154,6 +170,16 @@ impl Beam {
                 .map(|&(_, _, i)| keep[i].take().expect("each child kept once"))
                 .collect();
         }
+        if self.cfg.polish > 0 {
+            let cfg = LocalConfig {
+                evals: self.cfg.polish,
+                kick: self.cfg.kick,
+                seed: self.seed,
+            };
+            let (plan, stats) = local::improve(root, best, &cfg);
+            self.last.polish = stats;
+            best = plan;
+        }
         best
     }
 }
@@ -200,8 +226,9 @@ fn drop_dominated(children: Vec<Node>) -> Vec<Node> {
 }
 
 impl Planner for Beam {
-    fn begin_episode(&mut self, _seed: u64) {
+    fn begin_episode(&mut self, seed: u64) {
         self.cursor = None;
+        self.seed = seed;
     }
 
     fn act(&mut self, env: &AdrEnv) -> Option<usize> {

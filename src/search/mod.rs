@@ -16,6 +16,7 @@
 //! per step. This module needs only `env`, `planner` and `baselines`; never burn.
 
 pub mod beam;
+pub mod local;
 pub mod puct;
 pub mod rollout;
 

@@ -80,6 +80,16 @@ fn planners() -> Vec<(&'static str, Box<dyn Planner>)> {
                 top_k: 3,
                 dedup: false,
                 base: BaseSpec::Net(net()),
+                ..Default::default()
+            })),
+        ),
+        (
+            "beam-polished",
+            Box::new(Beam::new(BeamConfig {
+                width: 1,
+                top_k: 3,
+                polish: 300,
+                ..Default::default()
             })),
         ),
         (
@@ -532,4 +542,107 @@ fn puct_reports_its_root_visits() {
             "{name}: the played action was never visited"
         );
     }
+}
+
+/// Replays `plan` through the env from `root`: its reward, or `None` if an action is invalid.
+fn replayed_reward(root: &AdrEnv, plan: &[usize]) -> Option<f64> {
+    let mut e = root.clone();
+    let mut r = 0.0;
+    for &a in plan {
+        if e.is_done() || !e.action_masks()[a] {
+            return None;
+        }
+        r += e.step(a).reward;
+    }
+    Some(r)
+}
+
+#[test]
+fn local_search_returns_a_valid_plan_never_worse_than_its_start() {
+    use crate::search::local::{LocalConfig, improve};
+    for sc in SCENARIOS {
+        for seed in 0..3 {
+            let env = env_of(sc, 30, seed);
+            let start = greedy_completion_chain(&env);
+            let off = LocalConfig::default();
+            assert_eq!(
+                improve(&env, start.clone(), &off).0,
+                start,
+                "evals = 0 changes nothing"
+            );
+            let cfg = LocalConfig {
+                evals: 2000,
+                seed,
+                ..Default::default()
+            };
+            let (plan, stats) = improve(&env, start.clone(), &cfg);
+            assert!(stats.evals <= 2000, "{stats:?}");
+            assert!(
+                plan.reward >= start.reward,
+                "{sc:?} {seed}: {plan:?} < {start:?}"
+            );
+            let r = replayed_reward(&env, &plan.actions).expect("valid in the env");
+            assert!((r - plan.reward).abs() < 1e-9, "{sc:?} {seed}");
+            assert!((stats.gain - (plan.reward - start.reward)).abs() < 1e-9);
+            assert_eq!(improve(&env, start.clone(), &cfg).0, plan, "deterministic");
+        }
+    }
+}
+
+#[test]
+fn local_search_puts_back_a_debris_taken_out_of_a_plan() {
+    use crate::search::local::{LocalConfig, improve};
+    for seed in 0..4 {
+        let env = env_of(Scenario::Nominal, 30, seed);
+        let full = greedy_completion_chain(&env);
+        let n = env.n_debris();
+        // drop the middle debris: the rest stays valid (fewer resources used before each step
+        // only where the triangle inequality holds, so check) and one visit short
+        let k = full.actions.len() / 2;
+        let mut cut = full.actions.clone();
+        let removed = cut.remove(k);
+        let Some(r) = replayed_reward(&env, &cut) else {
+            continue;
+        };
+        assert!(removed < n && r < full.reward);
+        let start = Plan {
+            actions: cut,
+            reward: r,
+        };
+        // no kicks: the descent alone must find the insertion
+        let cfg = LocalConfig {
+            evals: 20_000,
+            kick: 0,
+            seed,
+        };
+        let (plan, _) = improve(&env, start, &cfg);
+        assert!(
+            plan.reward >= full.reward,
+            "seed {seed}: {} < {}",
+            plan.reward,
+            full.reward
+        );
+    }
+}
+
+#[test]
+fn polished_beam_finds_the_exhaustive_optimum_on_small_fields() {
+    let mut misses = Vec::new();
+    for n in [5, 6] {
+        for seed in 0..3 {
+            let env = env_of(Scenario::Nominal, n, seed);
+            let opt = exhaustive(&env);
+            let mut beam = Beam::new(BeamConfig {
+                width: 1,
+                polish: 3000,
+                ..Default::default()
+            });
+            let out = play(&mut beam, &env, seed);
+            assert!(!out.invalid_action);
+            if (out.reward - opt).abs() > 1e-9 {
+                misses.push(format!("{n} debris, seed {seed}: {} vs {opt}", out.reward));
+            }
+        }
+    }
+    assert!(misses.is_empty(), "{misses:#?}");
 }

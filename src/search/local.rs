@@ -1,0 +1,397 @@
+//! Local search over complete plans: the `polish` step of [`beam`](super::beam).
+//!
+//! Given a complete plan from some state, the search tries small changes to it and keeps a
+//! change when the replayed plan is better: more reward, or the same reward with more resource
+//! slack left at the end (room for a later insertion). The changes, at every position of the
+//! plan: insert a debris the plan does not visit; replace a debris by one it does not visit;
+//! insert or remove a refuel; swap two neighbours; move one action up to [`RELOCATE_SPAN`]
+//! places earlier or later.
+//!
+//! A changed plan is replayed from the position of its first change (the states before it are
+//! kept) with [`Replay`], which evaluates only the transfers the plan takes. An action that a
+//! change has made invalid is dropped from the plan ("repair"), so one change can trade a visit
+//! for a cheaper one and the slack that buys. Transfers depend on the time they start, so every
+//! action after a change is re-evaluated; nothing is assumed about costs.
+//!
+//! The descent takes changes that add reward first, anywhere in the plan, and a change that
+//! only adds slack when there is none (a slack change early in the plan can shift the timing of
+//! everything after it and close an insertion that was open).
+//!
+//! At a local optimum (a whole pass over the plan without a better change) a ruin-and-recreate
+//! kick removes 1 to `kick` consecutive actions of the last accepted plan at a random place, and
+//! the descent runs again from there. A kicked descent that ends with the best reward is
+//! accepted even at less slack (a walk over the plateau); the best plan seen is the result. The
+//! budget counts replayed plans and the kicks draw from a seeded generator, so the result
+//! depends on the seed and the budget, never on the machine's speed.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::env::{AdrEnv, Replay};
+use crate::search::Plan;
+
+/// Moves of one action are tried up to this many places away.
+pub const RELOCATE_SPAN: usize = 6;
+
+/// Local search settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LocalConfig {
+    /// Changed plans replayed at most (0: no local search).
+    pub evals: usize,
+    /// Most consecutive actions a kick removes.
+    pub kick: usize,
+    /// Seed of the kicks.
+    pub seed: u64,
+}
+
+impl Default for LocalConfig {
+    fn default() -> Self {
+        LocalConfig {
+            evals: 0,
+            kick: 3,
+            seed: 0,
+        }
+    }
+}
+
+/// What one local search did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct LocalStats {
+    /// Changed plans replayed.
+    pub evals: usize,
+    /// Changes kept.
+    pub accepted: usize,
+    /// Kicks made.
+    pub kicks: usize,
+    /// Reward gained over the starting plan.
+    pub gain: f64,
+}
+
+/// Reward, then end slack.
+#[derive(Clone, Copy, Debug)]
+struct Value {
+    reward: f64,
+    slack: f64,
+}
+
+impl Value {
+    fn better_than(self, o: Value) -> bool {
+        self.reward > o.reward + 1e-9
+            || (self.reward > o.reward - 1e-9 && self.slack > o.slack + 1e-12)
+    }
+}
+
+/// A plan with the state before each of its actions.
+struct Current<'a> {
+    plan: Vec<usize>,
+    /// `states[p]`: the state before `plan[p]`; `states[plan.len()]`: the end.
+    states: Vec<Replay<'a>>,
+    /// Reward collected before `plan[p]`.
+    gained: Vec<f64>,
+    /// Debris among `plan[p..]`.
+    debris_after: Vec<usize>,
+}
+
+impl<'a> Current<'a> {
+    /// Replay `actions` from `root`, dropping those that are invalid where they come.
+    fn new(root: &Replay<'a>, actions: &[usize]) -> Self {
+        let mut c = Current {
+            plan: Vec::with_capacity(actions.len()),
+            states: vec![root.clone()],
+            gained: vec![0.0],
+            debris_after: Vec::new(),
+        };
+        c.extend(actions);
+        c
+    }
+
+    fn extend(&mut self, actions: &[usize]) {
+        for &a in actions {
+            let mut s = self.states.last().expect("root state").clone();
+            if let Some(r) = s.step(a) {
+                self.plan.push(a);
+                self.gained.push(self.gained.last().expect("root") + r);
+                self.states.push(s);
+            }
+        }
+        let n = self.states[0].n_debris();
+        self.debris_after.clear();
+        self.debris_after.resize(self.plan.len() + 1, 0);
+        for q in (0..self.plan.len()).rev() {
+            self.debris_after[q] = self.debris_after[q + 1] + usize::from(self.plan[q] < n);
+        }
+    }
+
+    /// Keep the first `p` actions and replay `actions` after them.
+    fn rebuild_from(&mut self, p: usize, actions: &[usize]) {
+        self.plan.truncate(p);
+        self.states.truncate(p + 1);
+        self.gained.truncate(p + 1);
+        self.extend(actions);
+    }
+
+    fn value(&self) -> Value {
+        Value {
+            reward: *self.gained.last().expect("root"),
+            slack: self.states.last().expect("root").slack(),
+        }
+    }
+}
+
+/// The search's working buffers and budget.
+struct Search<'a> {
+    scratch: Replay<'a>,
+    head: Vec<usize>,
+    stats: LocalStats,
+    budget: usize,
+    /// The rewards of a visit and of a refuel.
+    visit: f64,
+    refuel: f64,
+}
+
+impl<'a> Search<'a> {
+    /// Value of `cur` with its actions from `p` on replaced by `head` then `cur.plan[rest..]`;
+    /// `None` when `head`'s first action is invalid at `p` (the change would be a no-op), when
+    /// the replay can no longer reach `need` reward (each dropped debris lowers what it can
+    /// reach; the rest of the replay is skipped), or when the budget is spent.
+    fn try_change(&mut self, cur: &Current<'a>, p: usize, rest: usize, need: f64) -> Option<Value> {
+        if self.stats.evals >= self.budget {
+            return None;
+        }
+        self.scratch.clone_from(&cur.states[p]);
+        let n = self.scratch.n_debris();
+        let visit = self.visit;
+        let mut reward = cur.gained[p];
+        // the most reward the replay can still end with (refuels only cost; without a positive
+        // visit reward there is no such bound)
+        let mut reach = if visit > 0.0 && self.refuel <= 0.0 {
+            reward
+                + visit
+                    * (self.head.iter().filter(|&&a| a < n).count() + cur.debris_after[rest]) as f64
+        } else {
+            f64::INFINITY
+        };
+        for (i, &a) in self.head.iter().chain(&cur.plan[rest..]).enumerate() {
+            match self.scratch.step(a) {
+                Some(r) => reward += r,
+                None if i == 0 => return None,
+                None if a < n => {
+                    reach -= visit;
+                    if reach < need {
+                        self.stats.evals += 1;
+                        return None;
+                    }
+                }
+                None => {}
+            }
+        }
+        self.stats.evals += 1;
+        Some(Value {
+            reward,
+            slack: self.scratch.slack(),
+        })
+    }
+
+    /// The first better change at position `p`, applied to `cur`; whether there was one. With
+    /// `gain`, only changes that add reward count, and only those that can: insertions and the
+    /// removal of a refuel.
+    fn improve_at(&mut self, cur: &mut Current<'a>, p: usize, gain: bool) -> bool {
+        let now = cur.value();
+        let len = cur.plan.len();
+        let n = cur.states[0].n_debris();
+        let end = cur.states[len].clone();
+        let accept = |v: Value| {
+            if gain {
+                v.reward > now.reward + 1e-9
+            } else {
+                v.better_than(now)
+            }
+        };
+        // the least final reward that can be accepted
+        let need = if gain {
+            now.reward + 1e-9
+        } else {
+            now.reward - 1e-9
+        };
+        let apply = |s: &mut Self, cur: &mut Current<'a>, rest: usize| -> bool {
+            match s.try_change(cur, p, rest, need) {
+                Some(v) if accept(v) => {
+                    let mut tail = std::mem::take(&mut s.head);
+                    tail.extend_from_slice(&cur.plan[rest..]);
+                    cur.rebuild_from(p, &tail);
+                    tail.clear();
+                    s.head = tail;
+                    s.stats.accepted += 1;
+                    true
+                }
+                _ => false,
+            }
+        };
+        // insert a debris the plan does not visit, or a refuel
+        for d in (0..n).filter(|&d| !end.visited(d)).chain([n]) {
+            self.head.clear();
+            self.head.push(d);
+            if apply(self, cur, p) {
+                return true;
+            }
+        }
+        if p >= len {
+            return false;
+        }
+        let a = cur.plan[p];
+        if a == n {
+            // remove the refuel (the next action is the first to test)
+            self.head.clear();
+            if p + 1 < len {
+                self.head.push(cur.plan[p + 1]);
+                if apply(self, cur, p + 2) {
+                    return true;
+                }
+            } else if self.stats.evals < self.budget {
+                self.stats.evals += 1;
+                let v = Value {
+                    reward: cur.gained[p],
+                    slack: cur.states[p].slack(),
+                };
+                if accept(v) {
+                    cur.rebuild_from(p, &[]);
+                    self.stats.accepted += 1;
+                    return true;
+                }
+            }
+        }
+        if gain {
+            return false;
+        }
+        if a < n {
+            // replace the debris by one the plan does not visit
+            for d in (0..n).filter(|&d| !end.visited(d)) {
+                self.head.clear();
+                self.head.push(d);
+                if apply(self, cur, p + 1) {
+                    return true;
+                }
+            }
+        }
+        // move the action later, by 1 (a swap) to RELOCATE_SPAN places
+        for q in p + 2..=(p + 1 + RELOCATE_SPAN).min(len) {
+            self.head.clear();
+            self.head.extend_from_slice(&cur.plan[p + 1..q]);
+            self.head.push(a);
+            if apply(self, cur, q) {
+                return true;
+            }
+        }
+        // move a later action here, from 2 to RELOCATE_SPAN places on
+        for q in p + 2..(p + 1 + RELOCATE_SPAN).min(len) {
+            self.head.clear();
+            self.head.push(cur.plan[q]);
+            self.head.extend_from_slice(&cur.plan[p..q]);
+            if apply(self, cur, q + 1) {
+                return true;
+            }
+        }
+        false
+    }
+
+    /// One scan over the positions of `cur`, cyclically from `start`, for the first better
+    /// change; the position where it found one.
+    fn scan(&mut self, cur: &mut Current<'a>, gain: bool, start: usize) -> Option<usize> {
+        let mut p = start;
+        for _ in 0..=cur.plan.len() {
+            if self.stats.evals >= self.budget {
+                return None;
+            }
+            if p > cur.plan.len() {
+                p = 0;
+            }
+            if self.improve_at(cur, p, gain) {
+                return Some(p);
+            }
+            p += 1;
+        }
+        None
+    }
+
+    /// Descent: changes that add reward first, anywhere in the plan; only when there is none,
+    /// one change that adds slack (the scan for those goes on from where the last one was
+    /// found), and then again. Ends at a plan no single change improves (or when the budget is
+    /// spent).
+    fn descend(&mut self, cur: &mut Current<'a>) {
+        let mut at = 0;
+        while self.stats.evals < self.budget {
+            if self.scan(cur, true, 0).is_some() {
+                continue;
+            }
+            match self.scan(cur, false, at) {
+                Some(p) => at = p,
+                None => break,
+            }
+        }
+    }
+}
+
+/// Improve `plan`, a plan from `root`'s state, by local search (module docs). The result is
+/// never worse than `plan`, and it is checked by replaying it through `root` itself: should
+/// that replay ever disagree, `plan` is returned unchanged.
+pub fn improve(root: &AdrEnv, plan: Plan, cfg: &LocalConfig) -> (Plan, LocalStats) {
+    let r0 = root.replay();
+    let mut cur = Current::new(&r0, &plan.actions);
+    let mut search = Search {
+        scratch: r0.clone(),
+        head: Vec::new(),
+        stats: LocalStats::default(),
+        budget: cfg.evals,
+        visit: root.config().reward_visit,
+        refuel: root.config().reward_refuel,
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    search.descend(&mut cur);
+    let mut best = (cur.plan.clone(), cur.value());
+    while search.stats.evals < search.budget && cfg.kick > 0 && !cur.plan.is_empty() {
+        search.stats.kicks += 1;
+        let len = cur.plan.len();
+        let m = rng.random_range(1..=cfg.kick.min(len));
+        let at = rng.random_range(0..=len - m);
+        let tail: Vec<usize> = cur.plan[at + m..].to_vec();
+        let mut next = Current {
+            plan: cur.plan[..at].to_vec(),
+            states: cur.states[..=at].to_vec(),
+            gained: cur.gained[..=at].to_vec(),
+            debris_after: Vec::new(),
+        };
+        next.extend(&tail);
+        search.descend(&mut next);
+        let v = next.value();
+        if v.better_than(best.1) {
+            best = (next.plan.clone(), v);
+        }
+        if v.reward > best.1.reward - 1e-9 {
+            cur = next;
+        }
+    }
+    let mut stats = search.stats;
+    let (actions, value) = best;
+    if !value.better_than(Value {
+        reward: plan.reward,
+        slack: f64::INFINITY,
+    }) {
+        return (plan, stats);
+    }
+    // the env itself must agree before the plan is played
+    let mut env = root.clone();
+    let mut reward = 0.0;
+    for &a in &actions {
+        if env.is_done() || !env.action_masks()[a] {
+            debug_assert!(false, "a replayed plan is invalid in the env");
+            return (plan, stats);
+        }
+        reward += env.step(a).reward;
+    }
+    if (reward - value.reward).abs() > 1e-9 {
+        debug_assert!(false, "a replayed plan's reward differs in the env");
+        return (plan, stats);
+    }
+    stats.gain = reward - plan.reward;
+    (Plan { actions, reward }, stats)
+}
