@@ -465,6 +465,13 @@ fn best_known(
     let mut rows = eval::best::best_of(&all, |k| adr::env::case_seed(seed, k as u64), debris);
     let env = adr::env::EnvConfig::default();
     if polish > 0 {
+        let bar = indicatif::ProgressBar::new(rows.len() as u64);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} plans polished [{elapsed_precise} < {eta_precise}]",
+            )
+            .expect("template"),
+        );
         let improve = |e: &adr::env::AdrEnv, actions: Vec<usize>, reward: f64, seed: u64| {
             let cfg = adr::search::local::LocalConfig {
                 evals: polish,
@@ -473,11 +480,13 @@ fn best_known(
             };
             let (p, _) =
                 adr::search::local::improve(e, adr::search::Plan { actions, reward }, &cfg);
+            bar.inc(1);
             (p.actions, p.reward)
         };
         let how = format!("polish={polish}");
         let n =
             eval::best::polish(&mut rows, &env, &how, &improve).context("polishing the plans")?;
+        bar.finish_and_clear();
         println!("local search improved {n} of {} plans", rows.len());
     }
     eval::best::verify(&rows, &env).context("checking the plans by replay")?;

@@ -1,7 +1,7 @@
-//! Search planners over whole missions: [`beam`] search over partial plans,
-//! [`rollout`] (Bertsekas' one-step lookahead with any base policy), and
-//! [`puct`] (AlphaZero-style tree search with a network prior, optionally a
-//! Gumbel root with Sequential Halving).
+//! Search planners over whole missions: [`beam`] search over partial plans (with
+//! an optional [`local`] search on its best plan), [`rollout`] (Bertsekas' one-step
+//! lookahead with any base policy), and [`puct`] (AlphaZero-style tree search with
+//! a network prior, optionally a Gumbel root with Sequential Halving).
 //!
 //! The environment is deterministic: the same actions from the same state give
 //! the same mission, bit for bit. A plan found once by search can therefore be

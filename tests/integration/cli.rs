@@ -575,6 +575,29 @@ fn search_planners_best_known_and_gap_column() {
             .unwrap();
         assert!(k.visits >= r.visits);
     }
+    // polished by local search: no case loses a visit or reward, changed rows say so (the
+    // command replays every plan before it writes)
+    let polished = d.path().join("best_polished.csv");
+    let o = eval_bin()
+        .args(["best-known", "--seed", "1000", "--polish", "20000", "--out"])
+        .arg(&polished)
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let p = adr::eval::best::read_csv(&polished).unwrap();
+    assert_eq!(p.len(), b.len());
+    for (q, k) in p.iter().zip(&b) {
+        assert_eq!((&q.scenario, q.case_index), (&k.scenario, k.case_index));
+        assert!(
+            q.visits >= k.visits && q.reward >= k.reward - 1e-9,
+            "{q:?} vs {k:?}"
+        );
+        if q.plan != k.plan {
+            assert!(q.reward > k.reward);
+            assert_eq!(q.planner, format!("{} + polish=20000", k.planner));
+        }
+    }
     // the gap column: greedy-ratio's gap is its mean shortfall against those best plans
     let o = eval_bin()
         .args([
