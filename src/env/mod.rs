@@ -89,20 +89,71 @@ pub struct Step {
     pub info: StepInfo,
 }
 
+/// Where an episode stands: what a step changes. [`AdrEnv`] and [`Replay`] each hold one and
+/// change it through [`Progress::advance`], so a replayed plan moves exactly as the env does.
+#[derive(Debug)]
+pub(crate) struct Progress {
+    /// The object the chaser sits on (N: the station).
+    at: usize,
+    /// Mission time elapsed, s.
+    t: f64,
+    /// Δv left, km/s.
+    dv_rem: f64,
+    visited: Vec<bool>,
+    n_visited: usize,
+    /// Debris visited since the last refuel (or the start).
+    since_refuel: usize,
+    n_refuel: usize,
+    steps: usize,
+}
+
+impl Clone for Progress {
+    fn clone(&self) -> Self {
+        Progress {
+            visited: self.visited.clone(),
+            ..*self
+        }
+    }
+
+    /// Reuses `self`'s visited buffer (local search copies states in its inner loop).
+    fn clone_from(&mut self, other: &Self) {
+        let mut visited = std::mem::take(&mut self.visited);
+        visited.clone_from(&other.visited);
+        *self = Progress { visited, ..*other };
+    }
+}
+
+impl Progress {
+    /// Take valid action `a` by transfer `tr` (spec §5.3): pay its Δv and time, mark the debris
+    /// visited or refuel (dwell, full tank). Returns the step's reward.
+    fn advance(&mut self, a: usize, tr: &Transfer, phys: &Physics, mission: &Mission) -> f64 {
+        self.dv_rem -= tr.dv_km_s;
+        self.t += tr.dt_s;
+        let reward = if a < self.visited.len() {
+            self.visited[a] = true;
+            self.n_visited += 1;
+            self.since_refuel += 1;
+            phys.reward_visit
+        } else {
+            self.t += phys.refuel_dwell_s;
+            self.dv_rem = mission.dv_max_km_s;
+            self.since_refuel = 0;
+            self.n_refuel += 1;
+            phys.reward_refuel
+        };
+        self.at = a;
+        self.steps += 1;
+        reward
+    }
+}
+
 /// The multi-debris rendezvous environment.
 #[derive(Clone, Debug)]
 pub struct AdrEnv {
     cfg: Arc<EnvConfig>,
     tables: Arc<FieldTables>,
     mission: Mission,
-    at: usize,
-    t: f64,
-    dv_rem: f64,
-    visited: Vec<bool>,
-    n_visited: usize,
-    since_refuel: usize,
-    n_refuel: usize,
-    steps: usize,
+    p: Progress,
     done: bool,
     /// The full transfer table of the current state, computed on first use (the mask alone is
     /// cheaper: its scan stops at the first feasible option, which is what search rollouts need).
@@ -126,14 +177,16 @@ impl AdrEnv {
         let tables = Arc::new(FieldTables::new(phys, &field.debris));
         let mut env = AdrEnv {
             mission,
-            at: 0,
-            t: 0.0,
-            dv_rem: 0.0,
-            visited: vec![false; cfg.n_debris],
-            n_visited: 0,
-            since_refuel: 0,
-            n_refuel: 0,
-            steps: 0,
+            p: Progress {
+                at: 0,
+                t: 0.0,
+                dv_rem: 0.0,
+                visited: vec![false; cfg.n_debris],
+                n_visited: 0,
+                since_refuel: 0,
+                n_refuel: 0,
+                steps: 0,
+            },
             done: false,
             transfers: std::cell::OnceCell::new(),
             mask: vec![false; cfg.n_debris + 1],
@@ -178,14 +231,14 @@ impl AdrEnv {
     }
 
     fn start(&mut self) {
-        self.at = self.cfg.n_debris;
-        self.t = 0.0;
-        self.dv_rem = self.mission.dv_max_km_s;
-        self.visited.iter_mut().for_each(|v| *v = false);
-        self.n_visited = 0;
-        self.since_refuel = 0;
-        self.n_refuel = 0;
-        self.steps = 0;
+        self.p.at = self.cfg.n_debris;
+        self.p.t = 0.0;
+        self.p.dv_rem = self.mission.dv_max_km_s;
+        self.p.visited.iter_mut().for_each(|v| *v = false);
+        self.p.n_visited = 0;
+        self.p.since_refuel = 0;
+        self.p.n_refuel = 0;
+        self.p.steps = 0;
         self.done = false;
         self.refresh();
     }
@@ -199,7 +252,7 @@ impl AdrEnv {
             // the reserve test needs the chosen option's Δv, and an eager env wants the table
             // a row some clone already built is the cheapest source; otherwise an eager env
             // (one visit per object per episode) sweeps rather than building a row
-            let tr = if self.eager && tables.cached_row(self.at).is_none() {
+            let tr = if self.eager && tables.cached_row(self.p.at).is_none() {
                 self.sweep_transfers()
             } else {
                 self.compute_transfers()
@@ -207,26 +260,33 @@ impl AdrEnv {
             let n = self.cfg.n_debris;
             for (b, t) in tr.iter().enumerate() {
                 self.mask[b] = if b < n {
-                    !self.visited[b]
+                    !self.p.visited[b]
                         && t.feasible
                         && (!phys.reserve_return
-                            || self.dv_rem - t.dv_km_s >= tables.objects[b].lb_return)
+                            || self.p.dv_rem - t.dv_km_s >= tables.objects[b].lb_return)
                 } else {
-                    self.since_refuel >= 1 && t.feasible
+                    self.p.since_refuel >= 1 && t.feasible
                 };
             }
             let _ = self.transfers.set(tr);
             return;
         }
-        let row = tables.row(self.at);
+        let row = tables.row(self.p.at);
         let n = self.cfg.n_debris;
         let t_rem = self.t_rem_s();
         for b in 0..=n {
             self.mask[b] = if b < n {
-                !self.visited[b] && row.feasible(tables, b, self.t, self.dv_rem, t_rem, 0.0)
+                !self.p.visited[b] && row.feasible(tables, b, self.p.t, self.p.dv_rem, t_rem, 0.0)
             } else {
-                self.since_refuel >= 1
-                    && row.feasible(tables, b, self.t, self.dv_rem, t_rem, phys.refuel_dwell_s)
+                self.p.since_refuel >= 1
+                    && row.feasible(
+                        tables,
+                        b,
+                        self.p.t,
+                        self.p.dv_rem,
+                        t_rem,
+                        phys.refuel_dwell_s,
+                    )
             };
         }
     }
@@ -234,7 +294,7 @@ impl AdrEnv {
     fn transfer_to(&self, b: usize) -> Transfer {
         let tables = &*self.tables;
         let n = self.cfg.n_debris;
-        if b < n && self.visited[b] {
+        if b < n && self.p.visited[b] {
             return Transfer::SKIPPED;
         }
         let extra = if b == n {
@@ -243,8 +303,8 @@ impl AdrEnv {
             0.0
         };
         tables
-            .row(self.at)
-            .evaluate(tables, b, self.t, self.dv_rem, self.t_rem_s(), extra)
+            .row(self.p.at)
+            .evaluate(tables, b, self.p.t, self.p.dv_rem, self.t_rem_s(), extra)
     }
 
     /// The same table as [`compute_transfers`](Self::compute_transfers), in one fused pass that
@@ -257,11 +317,11 @@ impl AdrEnv {
         let mut out = Vec::with_capacity(n + 1);
         SCRATCH.with_borrow_mut(|s| {
             self.tables.sweep(
-                self.at,
-                self.t,
-                self.dv_rem,
+                self.p.at,
+                self.p.t,
+                self.p.dv_rem,
                 self.t_rem_s(),
-                |b| b < n && self.visited[b],
+                |b| b < n && self.p.visited[b],
                 s,
                 &mut out,
             )
@@ -292,27 +352,11 @@ impl AdrEnv {
             .transfers
             .get()
             .map_or_else(|| self.transfer_to(a), |t| t[a]);
-        let (r_p, mode) = self.tables.option_detail(self.at, a, tr.option);
-        let phys = &self.tables.phys;
-        self.dv_rem -= tr.dv_km_s;
-        self.t += tr.dt_s;
-        let reward = if a < n {
-            self.visited[a] = true;
-            self.n_visited += 1;
-            self.since_refuel += 1;
-            phys.reward_visit
-        } else {
-            self.t += phys.refuel_dwell_s;
-            self.dv_rem = self.mission.dv_max_km_s;
-            self.since_refuel = 0;
-            self.n_refuel += 1;
-            phys.reward_refuel
-        };
-        self.at = a;
-        self.steps += 1;
+        let (r_p, mode) = self.tables.option_detail(self.p.at, a, tr.option);
+        let reward = self.p.advance(a, &tr, &self.tables.phys, &self.mission);
         self.refresh();
-        let terminated = self.n_visited == n || !self.mask.iter().any(|&m| m);
-        let truncated = !terminated && self.steps >= 2 * n + 2;
+        let terminated = self.p.n_visited == n || !self.mask.iter().any(|&m| m);
+        let truncated = !terminated && self.p.steps >= 2 * n + 2;
         self.done = terminated || truncated;
         let h_coe = r_p - self.cfg.re_km;
         Step {
@@ -336,10 +380,10 @@ impl AdrEnv {
             dt_used_s: dt,
             h_coe_km,
             plane_mode,
-            t_s: self.t,
-            dv_rem_km_s: self.dv_rem,
-            visited_count: self.n_visited,
-            n_refuel: self.n_refuel,
+            t_s: self.p.t,
+            dv_rem_km_s: self.p.dv_rem,
+            visited_count: self.p.n_visited,
+            n_refuel: self.p.n_refuel,
             invalid_action,
         }
     }
@@ -375,21 +419,21 @@ impl AdrEnv {
         let n = self.cfg.n_debris;
         assert_eq!(out.len(), obs_size(n), "observation buffer length");
         let tables = &*self.tables;
-        let ch = &tables.objects[self.at];
-        let u_c = ch.orbit.u0_rad + ch.n * self.t;
+        let ch = &tables.objects[self.p.at];
+        let u_c = ch.orbit.u0_rad + ch.n * self.p.t;
         let t_rem = self.t_rem_s();
-        let refuel_ok = self.since_refuel >= 1;
+        let refuel_ok = self.p.since_refuel >= 1;
         let f = |b: bool| if b { 1.0 } else { 0.0 };
         let g = [
-            self.dv_rem / DVN_KM_S,
-            self.dv_rem / self.mission.dv_max_km_s,
+            self.p.dv_rem / DVN_KM_S,
+            self.p.dv_rem / self.mission.dv_max_km_s,
             self.mission.dv_max_km_s / DVN_KM_S,
             t_rem / TN_S,
-            self.t / self.mission.duration_s,
+            self.p.t / self.mission.duration_s,
             f(refuel_ok),
-            f(self.at == n),
-            self.n_visited as f64 / n as f64,
-            self.n_refuel.min(10) as f64 / 10.0,
+            f(self.p.at == n),
+            self.p.n_visited as f64 / n as f64,
+            self.p.n_refuel.min(10) as f64 / 10.0,
             (ch.orbit.r_km - self.cfg.re_km - 750.0) / 50.0,
             (ch.orbit.inc_rad - 96.0 * DEG) / (2.0 * DEG),
             (ch.orbit.raan_rad - tables.phys.station.raan_rad) / (2.0 * DEG),
@@ -399,7 +443,7 @@ impl AdrEnv {
         for (o, v) in out.iter_mut().zip(g) {
             *o = v as f32;
         }
-        let dv_den = self.dv_rem.max(1e-6);
+        let dv_den = self.p.dv_rem.max(1e-6);
         let t_den = t_rem.max(1.0);
         let transfers = self.transfers();
         // the phase angle features of a block of objects at a time, in one vectorised call
@@ -408,20 +452,20 @@ impl AdrEnv {
         for (k0, block) in tables.objects.chunks(BLOCK).enumerate() {
             let m = block.len();
             for (a, obj) in arg.iter_mut().zip(block) {
-                *a = obj.orbit.u0_rad + obj.n * self.t - u_c;
+                *a = obj.orbit.u0_rad + obj.n * self.p.t - u_c;
             }
             orbit::sin_cos_batch(&arg[..m], &mut sin[..m], &mut cos[..m]);
             for (i, obj) in block.iter().enumerate() {
                 let k = k0 * BLOCK + i;
                 let row = &mut out[N_GLOBAL + N_CHASER + N_PER_OBJECT * k..][..N_PER_OBJECT];
-                if k < n && self.visited[k] {
+                if k < n && self.p.visited[k] {
                     row.fill(0.0);
                     row[0] = 1.0;
                     continue;
                 }
                 let tr = &transfers[k];
                 let vals = [
-                    f(if k < n { self.visited[k] } else { refuel_ok }),
+                    f(if k < n { self.p.visited[k] } else { refuel_ok }),
                     f(self.mask[k]),
                     tr.dv_km_s.clamp(0.0, 5.0),
                     (tr.dt_s / DAY_S).clamp(0.0, 5.0),
@@ -490,47 +534,47 @@ impl AdrEnv {
 
     /// Index of the object the chaser sits on (N = the station).
     pub fn current_object(&self) -> usize {
-        self.at
+        self.p.at
     }
 
     /// Mission time, s.
     pub fn t_s(&self) -> f64 {
-        self.t
+        self.p.t
     }
 
     /// Time left, s.
     pub fn t_rem_s(&self) -> f64 {
-        self.mission.duration_s - self.t
+        self.mission.duration_s - self.p.t
     }
 
     /// Δv left in the tank, km/s.
     pub fn dv_rem_km_s(&self) -> f64 {
-        self.dv_rem
+        self.p.dv_rem
     }
 
     /// Visited flags of the debris.
     pub fn visited(&self) -> &[bool] {
-        &self.visited
+        &self.p.visited
     }
 
     /// Number of debris visited.
     pub fn visited_count(&self) -> usize {
-        self.n_visited
+        self.p.n_visited
     }
 
     /// Number of refuels.
     pub fn n_refuel(&self) -> usize {
-        self.n_refuel
+        self.p.n_refuel
     }
 
     /// Visits since the last refuel (refuelling needs at least one).
     pub fn since_refuel(&self) -> usize {
-        self.since_refuel
+        self.p.since_refuel
     }
 
     /// Steps taken this episode.
     pub fn steps(&self) -> usize {
-        self.steps
+        self.p.steps
     }
 
     /// Whether the episode has ended.
@@ -644,13 +688,13 @@ impl AdrEnv {
                 .iter()
                 .map(|o| o.orbit)
                 .collect(),
-            at: self.at,
-            t: self.t,
-            dv_rem: self.dv_rem,
-            visited: self.visited.clone(),
-            since_refuel: self.since_refuel,
-            n_refuel: self.n_refuel,
-            steps: self.steps,
+            at: self.p.at,
+            t: self.p.t,
+            dv_rem: self.p.dv_rem,
+            visited: self.p.visited.clone(),
+            since_refuel: self.p.since_refuel,
+            n_refuel: self.p.n_refuel,
+            steps: self.p.steps,
             done: self.done,
             rng: RngState::capture(&self.rng),
         }
@@ -669,14 +713,14 @@ impl AdrEnv {
         }
         self.mission = s.mission;
         self.tables = Arc::new(FieldTables::new(self.tables.phys.clone(), &s.debris));
-        self.at = s.at;
-        self.t = s.t;
-        self.dv_rem = s.dv_rem;
-        self.visited.clone_from(&s.visited);
-        self.n_visited = s.visited.iter().filter(|&&v| v).count();
-        self.since_refuel = s.since_refuel;
-        self.n_refuel = s.n_refuel;
-        self.steps = s.steps;
+        self.p.at = s.at;
+        self.p.t = s.t;
+        self.p.dv_rem = s.dv_rem;
+        self.p.visited.clone_from(&s.visited);
+        self.p.n_visited = s.visited.iter().filter(|&&v| v).count();
+        self.p.since_refuel = s.since_refuel;
+        self.p.n_refuel = s.n_refuel;
+        self.p.steps = s.steps;
         self.done = s.done;
         self.rng = s.rng.restore()?;
         self.refresh();

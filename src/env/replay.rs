@@ -10,23 +10,15 @@
 //! [`Row::evaluate`]: crate::env::row::Row::evaluate
 //! [`Row::pick_feasible`]: crate::env::row::Row::pick_feasible
 
-use crate::env::{AdrEnv, FieldTables, Mission, Transfer};
+use crate::env::{AdrEnv, FieldTables, Mission, Progress, Transfer};
 
 /// A cheap copy of an episode's state for replaying plans (see the module docs).
 #[derive(Debug)]
 pub struct Replay<'a> {
     tables: &'a FieldTables,
     mission: Mission,
-    n: usize,
     max_steps: usize,
-    at: usize,
-    t: f64,
-    dv_rem: f64,
-    visited: Vec<bool>,
-    n_visited: usize,
-    since_refuel: usize,
-    n_refuel: usize,
-    steps: usize,
+    p: Progress,
     done: bool,
 }
 
@@ -36,16 +28,8 @@ impl AdrEnv {
         Replay {
             tables: &self.tables,
             mission: self.mission,
-            n: self.cfg.n_debris,
             max_steps: 2 * self.cfg.n_debris + 2,
-            at: self.at,
-            t: self.t,
-            dv_rem: self.dv_rem,
-            visited: self.visited.clone(),
-            n_visited: self.n_visited,
-            since_refuel: self.since_refuel,
-            n_refuel: self.n_refuel,
-            steps: self.steps,
+            p: self.p.clone(),
             done: self.done,
         }
     }
@@ -54,40 +38,46 @@ impl AdrEnv {
 impl Clone for Replay<'_> {
     fn clone(&self) -> Self {
         Replay {
-            visited: self.visited.clone(),
+            p: self.p.clone(),
             ..*self
         }
     }
 
-    /// Reuses `self`'s visited buffer (search copies states in its inner loop).
+    /// Reuses `self`'s visited buffer (through [`Progress`]'s `clone_from`).
     fn clone_from(&mut self, other: &Self) {
-        let mut visited = std::mem::take(&mut self.visited);
-        visited.clone_from(&other.visited);
-        *self = Replay { visited, ..*other };
+        self.tables = other.tables;
+        self.mission = other.mission;
+        self.max_steps = other.max_steps;
+        self.p.clone_from(&other.p);
+        self.done = other.done;
     }
 }
 
 impl Replay<'_> {
     /// The transfer action `a` would take, if `a` is valid here (the env's mask entry).
     pub fn transfer(&self, a: usize) -> Option<Transfer> {
-        let n = self.n;
-        if self.done || a > n || (a < n && self.visited[a]) || (a == n && self.since_refuel == 0) {
+        let n = self.n_debris();
+        if self.done
+            || a > n
+            || (a < n && self.p.visited[a])
+            || (a == n && self.p.since_refuel == 0)
+        {
             return None;
         }
         let phys = &self.tables.phys;
         let extra = if a == n { phys.refuel_dwell_s } else { 0.0 };
-        let t_rem = self.mission.duration_s - self.t;
-        let tr = self.tables.row(self.at).pick_feasible(
+        let t_rem = self.mission.duration_s - self.p.t;
+        let tr = self.tables.row(self.p.at).pick_feasible(
             self.tables,
             a,
-            self.t,
-            self.dv_rem,
+            self.p.t,
+            self.p.dv_rem,
             t_rem,
             extra,
         )?;
         let reserve_ok = a == n
             || !phys.reserve_return
-            || self.dv_rem - tr.dv_km_s >= self.tables.objects[a].lb_return;
+            || self.p.dv_rem - tr.dv_km_s >= self.tables.objects[a].lb_return;
         reserve_ok.then_some(tr)
     }
 
@@ -95,63 +85,47 @@ impl Replay<'_> {
     /// return `None` (unlike [`AdrEnv::step`], which ends the episode).
     pub fn step(&mut self, a: usize) -> Option<f64> {
         let tr = self.transfer(a)?;
-        let phys = &self.tables.phys;
-        self.dv_rem -= tr.dv_km_s;
-        self.t += tr.dt_s;
-        let reward = if a < self.n {
-            self.visited[a] = true;
-            self.n_visited += 1;
-            self.since_refuel += 1;
-            phys.reward_visit
-        } else {
-            self.t += phys.refuel_dwell_s;
-            self.dv_rem = self.mission.dv_max_km_s;
-            self.since_refuel = 0;
-            self.n_refuel += 1;
-            phys.reward_refuel
-        };
-        self.at = a;
-        self.steps += 1;
+        let reward = self.p.advance(a, &tr, &self.tables.phys, &self.mission);
         // the env's other end, "no valid action left", needs the mask; a plan's next action
         // being valid is the proof that the episode went on
-        self.done = self.n_visited == self.n || self.steps >= self.max_steps;
+        self.done = self.p.n_visited == self.n_debris() || self.p.steps >= self.max_steps;
         Some(reward)
     }
 
     /// Whether debris `k` has been visited.
     pub fn visited(&self, k: usize) -> bool {
-        self.visited[k]
+        self.p.visited[k]
     }
 
     /// Mission time elapsed, s.
     pub fn t_s(&self) -> f64 {
-        self.t
+        self.p.t
     }
 
     /// Δv left, km/s.
     pub fn dv_rem_km_s(&self) -> f64 {
-        self.dv_rem
+        self.p.dv_rem
     }
 
     /// Resource slack: the fractions of Δv and time left, summed (as [`crate::search::slack`]).
     pub fn slack(&self) -> f64 {
-        self.dv_rem / self.mission.dv_max_km_s
-            + (self.mission.duration_s - self.t) / self.mission.duration_s
+        self.p.dv_rem / self.mission.dv_max_km_s
+            + (self.mission.duration_s - self.p.t) / self.mission.duration_s
     }
 
     /// Debris visited.
     pub fn visited_count(&self) -> usize {
-        self.n_visited
+        self.p.n_visited
     }
 
     /// Refuels made.
     pub fn n_refuel(&self) -> usize {
-        self.n_refuel
+        self.p.n_refuel
     }
 
     /// Number of debris.
     pub fn n_debris(&self) -> usize {
-        self.n
+        self.p.visited.len()
     }
 
     /// Whether the episode has ended (all debris visited, or the step limit reached).
