@@ -404,8 +404,8 @@ fn run(args: RunArgs) -> Result<()> {
             eval::plot::write_timelines(&args.out, &ev.traces).context("writing timeline plots")?;
         }
     }
-    println!("{table}");
-    println!(
+    adr::outln!("{table}");
+    adr::outln!(
         "wrote {}/table.md, cases.csv, summary.json{}",
         args.out.display(),
         if args.no_plots { "" } else { " and plots" }
@@ -446,7 +446,7 @@ fn merge(
         plots,
         best.as_deref(),
     )?;
-    println!("{table}");
+    adr::outln!("{table}");
     Ok(())
 }
 
@@ -487,19 +487,19 @@ fn best_known(
         let n =
             eval::best::polish(&mut rows, &env, &how, &improve).context("polishing the plans")?;
         bar.finish_and_clear();
-        println!("local search improved {n} of {} plans", rows.len());
+        adr::outln!("local search improved {n} of {} plans", rows.len());
     }
     eval::best::verify(&rows, &env).context("checking the plans by replay")?;
     eval::best::write_csv(out, &rows).with_context(|| format!("writing {}", out.display()))?;
     for s in report::first_seen(rows.iter().map(|r| r.scenario.as_str())) {
         let cell: Vec<_> = rows.iter().filter(|r| r.scenario == s).collect();
         let mean = cell.iter().map(|r| r.visits as f64).sum::<f64>() / cell.len() as f64;
-        println!(
+        adr::outln!(
             "{s}: {} cases, best-known mean {mean:.2} visits",
             cell.len()
         );
     }
-    println!("wrote {} (every plan replayed and checked)", out.display());
+    adr::outln!("wrote {} (every plan replayed and checked)", out.display());
     Ok(())
 }
 
@@ -516,7 +516,7 @@ fn curves(c: &CurveArgs) -> Result<()> {
         );
     }
     eval::plot::write_learning_curves(&c.out, &c.name, &all)?;
-    println!("wrote {}/{}.png and .svg", c.out.display(), c.name);
+    adr::outln!("wrote {}/{}.png and .svg", c.out.display(), c.name);
     Ok(())
 }
 

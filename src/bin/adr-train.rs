@@ -118,7 +118,7 @@ fn bench() -> Result<()> {
                 let steps = cfg.ppo.n_steps * cfg.ppo.n_envs;
                 let rows = (steps * cfg.ppo.n_epochs) as f64 * iters as f64;
                 let flop = 2.0 * macs as f64 * 3.0 * rows;
-                println!(
+                adr::outln!(
                     "{kind:?} ({:.2} MMAC/row) batch {batch:4} grad_shards {:>4} (= {chosen}): {:6.0} steps/s ({iters} iterations × {steps} steps, {} epochs); rollout {:.2} s, update {:.2} s = {:.1} GFLOP/s",
                     macs as f64 / 1e6,
                     shards.to_string(),
@@ -138,7 +138,7 @@ fn bench() -> Result<()> {
         let iters = 3;
         let s = dry_run(&cfg, iters)?;
         let sps = s.global_step as f64 / s.seconds;
-        println!(
+        adr::outln!(
             "{}: {sps:6.0} steps/s ({iters} iterations, batch {}, {} epochs, {} grad shards); 1 M steps ≈ {:.1} min",
             path.display(),
             cfg.ppo.batch_size,
@@ -159,7 +159,7 @@ fn run(cli: Cli) -> Result<()> {
         for dir in &cli.upgrade_checkpoint {
             let dir = adr::ppo::checkpoint::resolve(dir)?;
             let m = adr::ppo::checkpoint::upgrade(&dir, &device)?;
-            println!(
+            adr::outln!(
                 "{}: {} (sha256 {})",
                 dir.display(),
                 adr::ppo::checkpoint::FORMAT,
@@ -277,7 +277,7 @@ fn run(cli: Cli) -> Result<()> {
         );
         let s = adr::ppo::distill::distill(&cfg, &*expert, cli.overwrite, !cli.quiet, Some(&stop))?;
         let last = s.rounds.last();
-        println!(
+        adr::outln!(
             "distilled {} rounds ({} labelled states); last agreement {:.3}; best eval/visits_mean {:.2}",
             s.rounds.len(),
             last.map_or(0, |l| l.step),
@@ -295,7 +295,7 @@ fn run(cli: Cli) -> Result<()> {
         ..Default::default()
     };
     let s = train::train(&cfg, &opts)?;
-    println!(
+    adr::outln!(
         "trained {} steps in {:.1} s ({:.0} steps/s this call); last rollout/visits_mean {:.2}; best eval/visits_mean {}",
         s.global_step,
         s.seconds,

@@ -659,6 +659,33 @@ fn search_planners_best_known_and_gap_column() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("seed 1000"));
 }
 
+/// A reader that goes away (`adr-eval … | head -1`) ends the program quietly with status 0,
+/// not with a panic about a broken pipe.
+#[test]
+fn a_closed_stdout_pipe_ends_the_program_quietly() {
+    let d = tempfile::tempdir().unwrap();
+    let mut child = eval_bin()
+        .args([
+            "--planners",
+            "greedy-ratio",
+            "--scenarios",
+            "time",
+            "--cases",
+            "2",
+        ])
+        .args(["--no-plots", "--out"])
+        .arg(d.path())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take()); // gone before the table is printed
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{:?}: {err}", o.status);
+    assert!(!err.contains("panicked"), "{err}");
+}
+
 #[test]
 fn registry_errors_and_duplicate_labels_are_refused() {
     let d = tempfile::tempdir().unwrap();
