@@ -122,3 +122,13 @@ def test_shipped_checkpoints_are_found_by_relative_name(tmp_path, monkeypatch):
     assert adr.shipped("checkpoints/nominal") is not None
     assert adr.Policy.load("checkpoints/nominal").name == "nominal"
     assert adr.shipped("checkpoints/no-such") is None
+
+
+def test_a_polished_beam_plan_replays_and_is_never_below_the_beam():
+    for seed in (1000, 1001):
+        plain = adr.plan(None, "time", planner="beam:width=2,top_k=4", seed=seed)
+        polished = adr.plan(None, "time", planner="beam:width=2,top_k=4,polish=5000", seed=seed)
+        info = replay(polished, "time", seed)
+        visits = sum(1 for s in polished if s["action"] < 50)
+        assert info["visited_count"] == visits
+        assert visits >= sum(1 for s in plain if s["action"] < 50)
