@@ -558,15 +558,21 @@ fn search_planners_best_known_and_gap_column() {
             b.reward
         );
     }
+    // `adr-eval best-known` over the run's outputs, with `extra` arguments, into `file`
+    let best_known = |file: &std::path::Path, extra: &[&str]| {
+        let o = eval_bin()
+            .args(["best-known", "--seed", "1000"])
+            .args(extra)
+            .arg("--out")
+            .arg(file)
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        adr::eval::best::read_csv(file).unwrap()
+    };
     let best = d.path().join("best_known.csv");
-    let o = eval_bin()
-        .args(["best-known", "--seed", "1000", "--out"])
-        .arg(&best)
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let b = adr::eval::best::read_csv(&best).unwrap();
+    let b = best_known(&best, &[]);
     assert_eq!(b.len(), 6);
     for r in &rows {
         let k = b
@@ -577,15 +583,7 @@ fn search_planners_best_known_and_gap_column() {
     }
     // polished by local search: no case loses a visit or reward, changed rows say so (the
     // command replays every plan before it writes)
-    let polished = d.path().join("best_polished.csv");
-    let o = eval_bin()
-        .args(["best-known", "--seed", "1000", "--polish", "20000", "--out"])
-        .arg(&polished)
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let p = adr::eval::best::read_csv(&polished).unwrap();
+    let p = best_known(&d.path().join("best_polished.csv"), &["--polish", "20000"]);
     assert_eq!(p.len(), b.len());
     for (q, k) in p.iter().zip(&b) {
         assert_eq!((&q.scenario, q.case_index), (&k.scenario, k.case_index));
