@@ -48,6 +48,11 @@ pub const fn obs_size(n_debris: usize) -> usize {
     N_GLOBAL + N_CHASER + N_PER_OBJECT * (n_debris + 1)
 }
 
+/// Steps after which an episode of `n_debris` debris is truncated (spec §5.4).
+pub const fn max_steps(n_debris: usize) -> usize {
+    2 * n_debris + 2
+}
+
 /// Number of actions for `n_debris` debris: one per debris plus refuel (51 for N = 50).
 pub const fn n_actions(n_debris: usize) -> usize {
     n_debris + 1
@@ -124,6 +129,15 @@ impl Clone for Progress {
 }
 
 impl Progress {
+    /// The mask's test that needs no transfer: debris `b` not yet visited, or (b = N) the
+    /// station after at least one visit since the last refuel.
+    fn may_target(&self, b: usize) -> bool {
+        match self.visited.get(b) {
+            Some(&v) => !v,
+            None => self.since_refuel >= 1,
+        }
+    }
+
     /// Take valid action `a` by transfer `tr` (spec §5.3): pay its Δv and time, mark the debris
     /// visited or refuel (dwell, full tank). Returns the step's reward.
     fn advance(&mut self, a: usize, tr: &Transfer, phys: &Physics, mission: &Mission) -> f64 {
@@ -259,14 +273,11 @@ impl AdrEnv {
             };
             let n = self.cfg.n_debris;
             for (b, t) in tr.iter().enumerate() {
-                self.mask[b] = if b < n {
-                    !self.p.visited[b]
-                        && t.feasible
-                        && (!phys.reserve_return
-                            || self.p.dv_rem - t.dv_km_s >= tables.objects[b].lb_return)
-                } else {
-                    self.p.since_refuel >= 1 && t.feasible
-                };
+                self.mask[b] = self.p.may_target(b)
+                    && t.feasible
+                    && (b == n
+                        || !phys.reserve_return
+                        || self.p.dv_rem - t.dv_km_s >= tables.objects[b].lb_return);
             }
             let _ = self.transfers.set(tr);
             return;
@@ -275,19 +286,9 @@ impl AdrEnv {
         let n = self.cfg.n_debris;
         let t_rem = self.t_rem_s();
         for b in 0..=n {
-            self.mask[b] = if b < n {
-                !self.p.visited[b] && row.feasible(tables, b, self.p.t, self.p.dv_rem, t_rem, 0.0)
-            } else {
-                self.p.since_refuel >= 1
-                    && row.feasible(
-                        tables,
-                        b,
-                        self.p.t,
-                        self.p.dv_rem,
-                        t_rem,
-                        phys.refuel_dwell_s,
-                    )
-            };
+            let extra = if b < n { 0.0 } else { phys.refuel_dwell_s };
+            self.mask[b] = self.p.may_target(b)
+                && row.feasible(tables, b, self.p.t, self.p.dv_rem, t_rem, extra);
         }
     }
 
@@ -356,7 +357,7 @@ impl AdrEnv {
         let reward = self.p.advance(a, &tr, &self.tables.phys, &self.mission);
         self.refresh();
         let terminated = self.p.n_visited == n || !self.mask.iter().any(|&m| m);
-        let truncated = !terminated && self.p.steps >= 2 * n + 2;
+        let truncated = !terminated && self.p.steps >= max_steps(n);
         self.done = terminated || truncated;
         let h_coe = r_p - self.cfg.re_km;
         Step {
@@ -575,6 +576,21 @@ impl AdrEnv {
     /// Steps taken this episode.
     pub fn steps(&self) -> usize {
         self.p.steps
+    }
+
+    /// Play `actions` on a copy of this env: the sum of their rewards, or `Err(i)` when action
+    /// `i` is not valid where it comes (the episode has ended, or its mask entry is false or
+    /// missing). The check every replayed plan goes through before it is trusted.
+    pub fn play(&self, actions: &[usize]) -> std::result::Result<f64, usize> {
+        let mut e = self.clone();
+        let mut reward = 0.0;
+        for (i, &a) in actions.iter().enumerate() {
+            if e.is_done() || !e.mask.get(a).copied().unwrap_or(false) {
+                return Err(i);
+            }
+            reward += e.step(a).reward;
+        }
+        Ok(reward)
     }
 
     /// Whether the episode has ended.

@@ -10,7 +10,7 @@
 //! [`Row::evaluate`]: crate::env::row::Row::evaluate
 //! [`Row::pick_feasible`]: crate::env::row::Row::pick_feasible
 
-use crate::env::{AdrEnv, FieldTables, Mission, Progress, Transfer};
+use crate::env::{AdrEnv, FieldTables, Mission, Progress, Transfer, max_steps};
 
 /// A cheap copy of an episode's state for replaying plans (see the module docs).
 #[derive(Debug)]
@@ -28,7 +28,7 @@ impl AdrEnv {
         Replay {
             tables: &self.tables,
             mission: self.mission,
-            max_steps: 2 * self.cfg.n_debris + 2,
+            max_steps: max_steps(self.cfg.n_debris),
             p: self.p.clone(),
             done: self.done,
         }
@@ -57,11 +57,7 @@ impl Replay<'_> {
     /// The transfer action `a` would take, if `a` is valid here (the env's mask entry).
     pub fn transfer(&self, a: usize) -> Option<Transfer> {
         let n = self.n_debris();
-        if self.done
-            || a > n
-            || (a < n && self.p.visited[a])
-            || (a == n && self.p.since_refuel == 0)
-        {
+        if self.done || a > n || !self.p.may_target(a) {
             return None;
         }
         let phys = &self.tables.phys;

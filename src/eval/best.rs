@@ -95,6 +95,12 @@ pub fn best_of(
     rows
 }
 
+/// Visits and refuels of a plan on a field of `n` debris.
+fn counts(plan: &[usize], n: usize) -> (usize, usize) {
+    let visits = plan.iter().filter(|&&a| a < n).count();
+    (visits, plan.len() - visits)
+}
+
 /// The environment of row `b`'s case: `env` with the row's scenario and debris count, on the
 /// field of the row's seed, at its first state.
 fn case_env(b: &BestKnown, env: &EnvConfig) -> Result<AdrEnv> {
@@ -133,13 +139,12 @@ pub fn polish(
         .map(|b| -> Result<bool> {
             let e = case_env(b, env)?;
             let (actions, reward) = improve(&e, parse_plan(&b.plan)?, b.reward, b.seed);
-            let n = b.debris;
-            let visits = actions.iter().filter(|&&a| a < n).count();
+            let (visits, refuels) = counts(&actions, b.debris);
             if visits < b.visits || reward <= b.reward + 1e-9 {
                 return Ok(false);
             }
             b.visits = visits;
-            b.refuels = actions.len() - visits;
+            b.refuels = refuels;
             b.reward = reward;
             b.plan = format_plan(&actions);
             b.planner = format!("{} + {how}", b.planner);
@@ -156,24 +161,16 @@ pub fn polish(
 /// [`Error::Other`] naming the first row whose plan plays a masked action or scores otherwise.
 pub fn verify(rows: &[BestKnown], env: &EnvConfig) -> Result<()> {
     for b in rows {
-        let mut e = case_env(b, env)?;
-        let (mut visits, mut refuels, mut reward) = (0, 0, 0.0);
+        let plan = parse_plan(&b.plan)?;
         let where_ = || format!("best-known {} {} ({})", b.scenario, b.case, b.planner);
-        for a in parse_plan(&b.plan)? {
-            if e.is_done() || a > b.debris || !e.action_masks()[a] {
-                return Err(Error::Other(format!(
-                    "{}: action {a} at step {} is not valid",
-                    where_(),
-                    e.steps()
-                )));
-            }
-            reward += e.step(a).reward;
-            if a < b.debris {
-                visits += 1;
-            } else {
-                refuels += 1;
-            }
-        }
+        let reward = case_env(b, env)?.play(&plan).map_err(|i| {
+            Error::Other(format!(
+                "{}: action {} at step {i} is not valid",
+                where_(),
+                plan[i]
+            ))
+        })?;
+        let (visits, refuels) = counts(&plan, b.debris);
         if visits != b.visits || refuels != b.refuels || (reward - b.reward).abs() > 1e-9 {
             return Err(Error::Other(format!(
                 "{}: replaying the plan gives {visits} visits, {refuels} refuels, reward {reward}; the row says {}, {}, {}",

@@ -379,15 +379,10 @@ pub fn improve(root: &AdrEnv, plan: Plan, cfg: &LocalConfig) -> (Plan, LocalStat
         return (plan, stats);
     }
     // the env itself must agree before the plan is played
-    let mut env = root.clone();
-    let mut reward = 0.0;
-    for &a in &actions {
-        if env.is_done() || !env.action_masks()[a] {
-            debug_assert!(false, "a replayed plan is invalid in the env");
-            return (plan, stats);
-        }
-        reward += env.step(a).reward;
-    }
+    let Ok(reward) = root.play(&actions) else {
+        debug_assert!(false, "a replayed plan is invalid in the env");
+        return (plan, stats);
+    };
     if (reward - value.reward).abs() > 1e-9 {
         debug_assert!(false, "a replayed plan's reward differs in the env");
         return (plan, stats);

@@ -544,19 +544,6 @@ fn puct_reports_its_root_visits() {
     }
 }
 
-/// Replays `plan` through the env from `root`: its reward, or `None` if an action is invalid.
-fn replayed_reward(root: &AdrEnv, plan: &[usize]) -> Option<f64> {
-    let mut e = root.clone();
-    let mut r = 0.0;
-    for &a in plan {
-        if e.is_done() || !e.action_masks()[a] {
-            return None;
-        }
-        r += e.step(a).reward;
-    }
-    Some(r)
-}
-
 #[test]
 fn local_search_returns_a_valid_plan_never_worse_than_its_start() {
     use crate::search::local::{LocalConfig, improve};
@@ -581,7 +568,7 @@ fn local_search_returns_a_valid_plan_never_worse_than_its_start() {
                 plan.reward >= start.reward,
                 "{sc:?} {seed}: {plan:?} < {start:?}"
             );
-            let r = replayed_reward(&env, &plan.actions).expect("valid in the env");
+            let r = env.play(&plan.actions).expect("valid in the env");
             assert!((r - plan.reward).abs() < 1e-9, "{sc:?} {seed}");
             assert!((stats.gain - (plan.reward - start.reward)).abs() < 1e-9);
             assert_eq!(improve(&env, start.clone(), &cfg).0, plan, "deterministic");
@@ -601,7 +588,7 @@ fn local_search_puts_back_a_debris_taken_out_of_a_plan() {
         let k = full.actions.len() / 2;
         let mut cut = full.actions.clone();
         let removed = cut.remove(k);
-        let Some(r) = replayed_reward(&env, &cut) else {
+        let Ok(r) = env.play(&cut) else {
             continue;
         };
         assert!(removed < n && r < full.reward);
