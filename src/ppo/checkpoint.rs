@@ -19,7 +19,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::EnvConfig;
 use crate::error::{Error, Result, write_atomic};
-use crate::ppo::config::{Activation, InitConfig, InitOptimizer, PolicyConfig, PolicyKind};
+use crate::ppo::config::{
+    Activation, InitConfig, InitOptimizer, PolicyConfig, PolicyKind, RowOrder,
+};
 use crate::ppo::model::ActorCritic;
 
 /// Format tag in `meta.json`.
@@ -37,6 +39,9 @@ pub struct Architecture {
     pub activation: Activation,
     /// Activation of the object-wise per-object network (object-wise only).
     pub object_activation: Option<Activation>,
+    /// Order of the debris rows the MLP reads (recorded only when not the env's own).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub row_order: Option<RowOrder>,
     /// Shape of every parameter tensor, in the module's order.
     pub shapes: Vec<Vec<usize>>,
     /// Number of scalar parameters.
@@ -51,6 +56,7 @@ impl Architecture {
             activation: policy.activation,
             object_activation: (policy.kind == PolicyKind::Objectwise)
                 .then_some(policy.object_activation),
+            row_order: (policy.row_order != RowOrder::Given).then_some(policy.row_order),
             shapes: model.param_shapes(),
             parameters: model.num_params(),
         }
@@ -71,6 +77,7 @@ impl Architecture {
                 dbg(&recorded.object_activation),
                 dbg(&self.object_activation),
             ),
+            ("row_order", dbg(&recorded.row_order), dbg(&self.row_order)),
             ("shapes", dbg(&recorded.shapes), dbg(&self.shapes)),
             (
                 "parameters",

@@ -235,6 +235,22 @@ pub enum PolicyKind {
     Objectwise,
 }
 
+/// The order in which the MLP sees the debris rows of the observation (`policy.row_order`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum RowOrder {
+    /// The env's order, debris 0, 1, … 49 (the study's).
+    #[default]
+    Given,
+    /// Cheapest first: the network sorts the 50 debris rows by greedy-ratio's cost (features
+    /// f4 + f5 of spec §5.5: the transfer's share of the remaining Δv plus its share of the
+    /// remaining time), valid rows before invalid ones, and maps its debris logits back to
+    /// the env's order, so slot 0 always shows the greedy choice. The station row stays last.
+    /// A canonical order instead of learning the debris symmetry: the network becomes
+    /// invariant to the debris' numbering.
+    Cost,
+}
+
 /// Policy network settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -252,6 +268,9 @@ pub struct PolicyConfig {
     pub object_activation: Activation,
     /// Hidden sizes of the object-wise value head.
     pub value_hidden: Vec<usize>,
+    /// Order of the debris rows the MLP reads (MLP only; the object-wise network is
+    /// equivariant already).
+    pub row_order: RowOrder,
 }
 
 impl Default for PolicyConfig {
@@ -263,6 +282,7 @@ impl Default for PolicyConfig {
             object_hidden: vec![64, 64],
             object_activation: Activation::Relu,
             value_hidden: vec![128, 128],
+            row_order: RowOrder::Given,
         }
     }
 }
@@ -456,6 +476,12 @@ impl TrainConfig {
         if self.policy.value_hidden.contains(&0) {
             return Err(Error::config("policy.value_hidden", "sizes must be > 0"));
         }
+        if self.policy.row_order != RowOrder::Given && self.policy.kind != PolicyKind::Mlp {
+            return Err(Error::config(
+                "policy.row_order",
+                "applies to kind = \"mlp\" only (the object-wise network reads every row alike)",
+            ));
+        }
         if self.total_steps == 0 {
             return Err(Error::config("total_steps", "must be at least 1"));
         }
@@ -520,6 +546,25 @@ mod tests {
                 .to_string()
                 .contains("ppo.grad_shards")
         );
+    }
+
+    #[test]
+    fn row_order_reads_given_or_cost_and_refuses_the_objectwise_network() {
+        let p = std::path::Path::new("c.toml");
+        assert_eq!(TrainConfig::default().policy.row_order, RowOrder::Given);
+        let c = TrainConfig::from_toml("[policy]\nrow_order = \"cost\"\n", p).unwrap();
+        assert_eq!(c.policy.row_order, RowOrder::Cost);
+        let e = TrainConfig::from_toml("[policy]\nrow_order = \"cheap\"\n", p)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("row_order") && e.contains("cost"), "{e}");
+        let e =
+            TrainConfig::from_toml("[policy]\nkind = \"objectwise\"\nrow_order = \"cost\"\n", p)
+                .unwrap()
+                .validate()
+                .unwrap_err()
+                .to_string();
+        assert!(e.contains("policy.row_order") && e.contains("mlp"), "{e}");
     }
 
     proptest::proptest! {

@@ -9,13 +9,13 @@
 
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::nn::Linear;
-use burn::tensor::{Device, Tensor, TensorData, activation};
+use burn::tensor::{Device, IndexingUpdateOp, Int, Tensor, TensorData, activation};
 use nalgebra::DMatrix;
 use rand::Rng;
 
 use crate::ppo::act;
 
-use crate::ppo::config::{Activation, PolicyConfig, PolicyKind};
+use crate::ppo::config::{Activation, PolicyConfig, PolicyKind, RowOrder};
 
 /// A feed-forward stack of linear layers with an activation between them (none after the last).
 #[derive(Module, Debug)]
@@ -136,16 +136,59 @@ pub struct MlpActorCritic {
     pub(crate) vf: Mlp,
     obs_size: usize,
     n_actions: usize,
+    /// Read the debris rows cheapest first ([`RowOrder::Cost`]).
+    sort_rows: bool,
 }
 
 impl MlpActorCritic {
     /// # Shapes
     /// obs `[B, obs_size]` → logits `[B, n_actions]`, value `[B]`.
     pub fn forward(&self, obs: Tensor<2>) -> (Tensor<2>, Tensor<1>) {
-        let logits = self.pi.forward(obs.clone());
-        let value = self.vf.forward(obs).flatten::<1>(0, 1);
+        if !self.sort_rows {
+            let logits = self.pi.forward(obs.clone());
+            let value = self.vf.forward(obs).flatten::<1>(0, 1);
+            return (logits, value);
+        }
+        let (x, order) = sort_debris_rows(obs);
+        let logits = unsort_debris_logits(self.pi.forward(x.clone()), order);
+        let value = self.vf.forward(x).flatten::<1>(0, 1);
         (logits, value)
     }
+}
+
+/// The observation with its debris rows sorted by greedy-ratio's cost, valid rows first
+/// ([`RowOrder::Cost`]), and the order: row j of the result is debris `order[b, j]`.
+///
+/// # Shapes
+/// obs `[B, 14 + 12·(K + 1)]` → (`[B, 14 + 12·(K + 1)]`, order `[B, K]`).
+fn sort_debris_rows(obs: Tensor<2>) -> (Tensor<2>, Tensor<2, Int>) {
+    let [b, len] = obs.dims();
+    let k = (len - N_GLOBAL) / N_ROW - 1; // debris rows; the station row stays last
+    let head = obs.clone().narrow(1, 0, N_GLOBAL);
+    let station = obs.clone().narrow(1, N_GLOBAL + k * N_ROW, N_ROW);
+    let rows = obs.narrow(1, N_GLOBAL, k * N_ROW).reshape([b, k, N_ROW]);
+    let f = |i: usize| rows.clone().narrow(2, i, 1).reshape([b, k]);
+    // f1 mask bit, f4 + f5 the ratio cost; f2 + f3 (Δv and time) only break the ties of
+    // rows whose ratios are both clipped; invalid rows after every valid one (cost ≤ 4).
+    let key = f(4) + f(5) + (f(2) + f(3)) * 1e-3 + (f(1).neg() + 1.0) * 10.0;
+    let order = key.argsort(1);
+    let idx = order.clone().reshape([b, k, 1]).expand([b, k, N_ROW]);
+    let sorted = rows.gather(1, idx).reshape([b, k * N_ROW]);
+    (Tensor::cat(vec![head, sorted, station], 1), order)
+}
+
+/// Logits over the sorted rows of [`sort_debris_rows`] back in the env's action order.
+///
+/// # Shapes
+/// logits `[B, K + 1]`, order `[B, K]` → `[B, K + 1]`.
+fn unsort_debris_logits(logits: Tensor<2>, order: Tensor<2, Int>) -> Tensor<2> {
+    let [_, na] = logits.dims();
+    let debris = logits.clone().narrow(1, 0, na - 1);
+    let station = logits.narrow(1, na - 1, 1);
+    let back = debris
+        .zeros_like()
+        .scatter(1, order, debris, IndexingUpdateOp::Add);
+    Tensor::cat(vec![back, station], 1)
 }
 
 /// Global and chaser features at the start of every observation.
@@ -308,6 +351,7 @@ impl ActorCritic {
                     vf,
                     obs_size: obs,
                     n_actions: na,
+                    sort_rows: cfg.row_order == RowOrder::Cost,
                 }))
             }
             PolicyKind::Objectwise => Ok(ActorCritic::Objectwise(ObjectwiseActorCritic::new(
@@ -488,6 +532,75 @@ mod tests {
             assert!(v.is_finite() && l.iter().all(|x| x.is_finite()));
             assert!(m.check_debris(n).is_ok());
         }
+    }
+
+    /// The cost-ordered MLP equals the same weights reading the observation with its rows
+    /// sorted on the host (greedy-ratio's cost `f4 + f5`, valid rows first), its debris
+    /// logits mapped back; so it is invariant to the numbering of the debris, and row 0 of
+    /// what it reads is the greedy choice.
+    #[test]
+    fn the_cost_ordered_mlp_reads_its_rows_cheapest_first() {
+        use crate::env::{AdrEnv, EnvConfig};
+        let build = |row_order| {
+            let cfg = PolicyConfig {
+                row_order,
+                ..Default::default()
+            };
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+            ActorCritic::new(&cfg, 50, &mut rng, &crate::ppo::default_device()).unwrap()
+        };
+        let (sorted, given) = (build(RowOrder::Cost), build(RowOrder::Given));
+        let mut env = AdrEnv::new(EnvConfig::default(), 4).unwrap();
+        for _ in 0..3 {
+            let a = crate::planner::valid_actions(env.action_masks())
+                .next()
+                .unwrap();
+            env.step(a);
+        }
+        let obs = env.observation();
+        let row = |k: usize| &obs[14 + 12 * k..14 + 12 * (k + 1)];
+        let cost = |k: usize| {
+            let r = row(k);
+            r[4] + r[5] + (r[2] + r[3]) * 1e-3 + if r[1] > 0.5 { 0.0 } else { 10.0 }
+        };
+        let mut order: Vec<usize> = (0..50).collect();
+        order.sort_by(|&a, &b| cost(a).total_cmp(&cost(b)).then(a.cmp(&b)));
+        // greedy-ratio's choice (spec §8.1: least Δv/Δv_rem + Δt/t_rem) is read first
+        let ratio = |k: usize| {
+            let t = &env.transfers()[k];
+            t.dv_km_s / env.dv_rem_km_s() + t.dt_s / env.t_rem_s()
+        };
+        let greedy = crate::planner::valid_actions(&env.action_masks()[..50])
+            .min_by(|&a, &b| ratio(a).total_cmp(&ratio(b)));
+        assert_eq!(Some(order[0]), greedy);
+        let mut host = obs[..14].to_vec();
+        for &k in &order {
+            host.extend_from_slice(row(k));
+        }
+        host.extend_from_slice(row(50));
+        let (l_sorted, v_sorted) = run(&sorted, obs.clone());
+        let (l_host, v_host) = run(&given, host);
+        // visited debris share one row (and cost): any order among them reads the same input,
+        // but their logits follow the slot each lands in, so only the others are compared
+        let tied = |k: usize| (0..50).any(|o| o != k && cost(o) == cost(k));
+        assert!(order.iter().filter(|&&k| !tied(k)).count() > 40);
+        for (j, &k) in order.iter().enumerate().filter(|&(_, &k)| !tied(k)) {
+            assert!((l_sorted[k] - l_host[j]).abs() < 1e-6, "debris {k}");
+        }
+        assert!((l_sorted[50] - l_host[50]).abs() < 1e-6);
+        assert!((v_sorted - v_host).abs() < 1e-6);
+        // renumbering the debris permutes the logits alike and leaves the value alone
+        let perm: Vec<usize> = (0..50).map(|i| (i * 7 + 3) % 50).collect();
+        let mut p = obs[..14].to_vec();
+        for &old in &perm {
+            p.extend_from_slice(row(old));
+        }
+        p.extend_from_slice(row(50));
+        let (l_perm, v_perm) = run(&sorted, p);
+        for (new, &old) in perm.iter().enumerate().filter(|&(_, &k)| !tied(k)) {
+            assert!((l_perm[new] - l_sorted[old]).abs() < 1e-6);
+        }
+        assert!((v_perm - v_sorted).abs() < 1e-6);
     }
 
     #[test]

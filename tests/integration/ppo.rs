@@ -244,6 +244,18 @@ fn checkpoint_integrity_is_verified_on_load() {
     let e = load_err(&d);
     assert!(e.contains("meta.json") && e.contains("activation"), "{e}");
 
+    // meta.json's row order edited: the same weights would read the rows in another order
+    let d = copy("reordered");
+    let text = std::fs::read_to_string(d.join("meta.json")).unwrap();
+    assert!(text.contains("\"row_order\": \"given\""));
+    std::fs::write(
+        d.join("meta.json"),
+        text.replacen("\"row_order\": \"given\"", "\"row_order\": \"cost\"", 1),
+    )
+    .unwrap();
+    let e = load_err(&d);
+    assert!(e.contains("meta.json") && e.contains("row_order"), "{e}");
+
     // NaN weights, saved with a correct hash
     struct Nan;
     impl ModuleMapper for Nan {
@@ -336,6 +348,59 @@ fn distillation_learns_its_expert() {
         .unwrap()
         .to_string();
     assert!(e.contains("--overwrite"), "{e}");
+}
+
+/// `policy.row_order = "cost"` puts greedy-ratio's choice in the network's first debris slot, so
+/// the same small MLP learns greedy-ratio far faster in that order than in the env's: within two
+/// short rounds it agrees with it on nearly every state, and its actions are those of the env's
+/// action numbering (the checkpoint acts in the env like its expert).
+#[test]
+fn the_cost_ordered_mlp_learns_greedy_at_once() {
+    use adr::baselines::{Greedy, Score};
+    use adr::planner::FnFactory;
+    let run = |row_order| {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = tiny(dir.path());
+        cfg.policy.hidden = vec![64];
+        cfg.policy.row_order = row_order;
+        cfg.eval_episodes = 8;
+        cfg.distill = Some(adr::ppo::distill::DistillConfig {
+            expert: "greedy-ratio".into(),
+            rounds: 2,
+            episodes: 16,
+            epochs: 10,
+            batch_size: 64,
+            learning_rate: 3e-3,
+            permute_debris: false,
+            ..Default::default()
+        });
+        let expert = FnFactory::new("greedy-ratio", || Box::new(Greedy(Score::Ratio)));
+        let s = adr::ppo::distill::distill(&cfg, &expert, false, false, None).unwrap();
+        (s.rounds.last().unwrap().agreement, dir)
+    };
+    let (given, _) = run(adr::ppo::config::RowOrder::Given);
+    let (sorted, dir) = run(adr::ppo::config::RowOrder::Cost);
+    assert!(sorted > 0.95, "cost order: agreement {sorted}");
+    assert!(
+        sorted > given + 0.3,
+        "cost order {sorted}, env order {given}"
+    );
+    // the checkpoint, acting in the env's numbering, takes greedy-ratio's action on the
+    // states of its own episodes on fresh fields
+    let f = adr::ppo::agent::checkpoint_planner(&dir.path().join("best"), None).unwrap();
+    let mut policy = f.build();
+    let (mut same, mut steps) = (0, 0);
+    for seed in 70..74 {
+        let mut env = AdrEnv::new(tiny(dir.path()).env, seed).unwrap();
+        while let Some(a) = policy.act(&env) {
+            same += usize::from(Some(a) == adr::baselines::greedy_action(&env, Score::Ratio));
+            steps += 1;
+            if env.step(a).terminated {
+                break;
+            }
+        }
+    }
+    assert!(steps >= 12 && same * 10 >= steps * 9, "{same} of {steps}");
 }
 
 /// `--init`: PPO starts from a compatible checkpoint's weights (with a fresh or the carried
