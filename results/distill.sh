@@ -7,12 +7,18 @@
 #   stage 2  configs/mlp-distilled-2.toml  expert policy-rollout over the object-wise
 #                                          DR policy,                              ~20 min
 #   stage 3  configs/mlp-distilled-3.toml  the same, learning rate decayed,        ~15 min
+# and the same MLP reading the debris rows cheapest first (policy.row_order = "cost"), in two
+# stages from scratch:
+#   stage 1  configs/mlp-sorted.toml       expert PUCT over the object-wise DR policy
+#                                          (100 simulations), nominal missions,    ~12 min
+#   stage 2  configs/mlp-sorted-2.toml     PUCT with 400 simulations, the three
+#                                          missions in turn, learning rate decayed, ~13 min
 # (2 cores, each alone; the evaluations take about 5 min.)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --locked
 bin=target/release
-for name in mlp-distilled mlp-distilled-2 mlp-distilled-3; do
+for name in mlp-distilled mlp-distilled-2 mlp-distilled-3 mlp-sorted mlp-sorted-2; do
     $bin/adr-train --config configs/$name.toml --quiet --overwrite
     mkdir -p checkpoints/$name
     cp runs/$name/best/{model.bpk,meta.json} runs/$name/metrics.csv checkpoints/$name/
@@ -20,7 +26,8 @@ for name in mlp-distilled mlp-distilled-2 mlp-distilled-3; do
     $bin/adr-eval curves checkpoints/$name --out checkpoints/$name --name learning_curve
     rm -f checkpoints/$name/learning_curve.svg
 done
-$bin/adr-eval checkpoints/mlp-distilled-3 checkpoints/mlp-distilled-2 checkpoints/mlp-distilled \
+$bin/adr-eval checkpoints/mlp-sorted-2 checkpoints/mlp-sorted \
+    checkpoints/mlp-distilled-3 checkpoints/mlp-distilled-2 checkpoints/mlp-distilled \
     checkpoints/nominal checkpoints/randomized \
     --planners greedy-ratio,rollout --cases 100 --no-plots \
     --best-known results/best_known.csv --out results/distill

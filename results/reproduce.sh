@@ -20,10 +20,12 @@ $bin $ck --planners mcts,mcts-greedy,greedy-ratio,rollout --planners-file config
 m3=checkpoints/mlp-distilled-3
 $bin --planners "policy-rollout:top_k=8,policy=$m3,policy-rollout:top_k=8,policy=checkpoints/nominal,puct:policy=$m3,c=0.5,batch=16,puct:policy=checkpoints/nominal,c=0.5,batch=16" \
     --scenarios nominal --cases 100 --seed 1000 --no-plots --out results/distill/search
-# per case, the best plan found by any of them, improved by a long local search (2 M replayed
-# plans per case, about 20 min on 2 cores; each plan replayed and checked), then the tables
-# again with the gap to it
-$bin best-known results results/best-known-search results/distill/search --seed 1000 --polish 2000000 --out results/best_known.csv
+# per case, the best plan found by any of them or kept in the committed reference (so the
+# reference only ever improves; drop `--include` to rebuild it from these runs alone), improved
+# by a long local search (2 M replayed plans per case, about 20 min on 2 cores; each plan
+# replayed and checked), then the tables again with the gap to it
+$bin best-known results results/best-known-search results/distill/search --seed 1000 \
+    --include results/best_known.csv --polish 2000000 --out results/best_known.csv
 for d in results results/best-known-search; do
     $bin merge $d --out $d --best-known results/best_known.csv
 done

@@ -485,6 +485,7 @@ impl Registry {
                 let base = net.clone().map_or(BaseSpec::Greedy(score), BaseSpec::Net);
                 let polish = p.count("polish", d.polish, 0)?;
                 let kick = p.count("kick", d.kick, 0)?;
+                let near = p.count("near", d.near, 0)?;
                 let cfg = BeamConfig {
                     width,
                     top_k,
@@ -492,6 +493,7 @@ impl Registry {
                     base,
                     polish,
                     kick,
+                    near,
                 };
                 with_net(
                     FnFactory::new(p.finish()?, move || Box::new(Beam::new(cfg.clone()))),

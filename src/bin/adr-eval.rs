@@ -55,6 +55,10 @@ enum Cmd {
         /// The file to write.
         #[arg(long, default_value = "results/best_known.csv")]
         out: PathBuf,
+        /// An earlier best-known file whose better plans join the candidates (repeatable; the
+        /// rebuilt file is then never below it). It may be `--out` itself.
+        #[arg(long)]
+        include: Vec<PathBuf>,
         /// Then improve each case's plan by local search with this many replayed plans (the
         /// `polish` of `beam`; about 4 µs each), on all cores.
         #[arg(long, default_value_t = 0)]
@@ -452,6 +456,7 @@ fn merge(
 
 fn best_known(
     dirs: &[PathBuf],
+    include: &[PathBuf],
     seed: u64,
     debris: usize,
     out: &std::path::Path,
@@ -463,6 +468,10 @@ fn best_known(
         all.extend(report::read_cases_csv(&p).with_context(|| format!("reading {}", p.display()))?);
     }
     let mut rows = eval::best::best_of(&all, |k| adr::env::case_seed(seed, k as u64), debris);
+    for f in include {
+        let earlier = read_best(f)?;
+        rows = eval::best::include(rows, earlier, f)?;
+    }
     let env = adr::env::EnvConfig::default();
     if polish > 0 {
         let bar = indicatif::ProgressBar::new(rows.len() as u64);
@@ -534,8 +543,9 @@ fn main() {
             seed,
             debris,
             out,
+            include,
             polish,
-        }) => best_known(&dirs, seed, debris, &out, polish),
+        }) => best_known(&dirs, &include, seed, debris, &out, polish),
         Some(Cmd::Curves(c)) => curves(&c),
         None => run(cli.run),
     };

@@ -95,6 +95,54 @@ pub fn best_of(
     rows
 }
 
+/// `rows` with every row of an earlier best-known file (`earlier`, read from `file`) that is
+/// better: more visits, or as many and more reward (ties keep `rows`' plan); a case of
+/// `earlier` that `rows` lacks is added. The result keeps `rows`' order, added cases after it.
+/// So a rebuilt reference is never below the one it was built beside.
+///
+/// # Errors
+/// [`Error::Other`] naming `file` and the case when an earlier row is for another field (its
+/// seed or debris count differs from `rows`' row of the same scenario and case).
+pub fn include(
+    rows: Vec<BestKnown>,
+    earlier: Vec<BestKnown>,
+    file: &Path,
+) -> Result<Vec<BestKnown>> {
+    let mut rows = rows;
+    let mut at: HashMap<(String, usize), usize> = rows
+        .iter()
+        .enumerate()
+        .map(|(i, b)| ((b.scenario.clone(), b.case_index), i))
+        .collect();
+    for e in earlier {
+        match at.get(&(e.scenario.clone(), e.case_index)) {
+            Some(&i) => {
+                let b = &rows[i];
+                if (e.seed, e.debris) != (b.seed, b.debris) {
+                    return Err(Error::Other(format!(
+                        "{}: {} {} is the field of seed {} with {} debris; the evaluations' is seed {} with {}",
+                        file.display(),
+                        e.scenario,
+                        e.case,
+                        e.seed,
+                        e.debris,
+                        b.seed,
+                        b.debris
+                    )));
+                }
+                if e.visits > b.visits || (e.visits == b.visits && e.reward > b.reward + 1e-9) {
+                    rows[i] = e;
+                }
+            }
+            None => {
+                at.insert((e.scenario.clone(), e.case_index), rows.len());
+                rows.push(e);
+            }
+        }
+    }
+    Ok(rows)
+}
+
 /// Visits and refuels of a plan on a field of `n` debris.
 fn counts(plan: &[usize], n: usize) -> (usize, usize) {
     let visits = plan.iter().filter(|&&a| a < n).count();
@@ -347,6 +395,47 @@ mod tests {
         assert!(up[0].visits > rows[0].visits);
         assert_eq!(up[0].planner, "greedy-ratio + rollout");
         verify(&up, &cfg).unwrap();
+    }
+
+    #[test]
+    fn an_earlier_file_adds_only_better_plans_and_refuses_other_fields() {
+        let row = |case_index: usize, visits: usize, reward: f64, planner: &str| BestKnown {
+            scenario: "nominal".into(),
+            case_index,
+            case: format!("case-{case_index:04}"),
+            seed: 1000 + case_index as u64,
+            debris: 50,
+            visits,
+            refuels: 0,
+            reward,
+            planner: planner.into(),
+            plan: String::new(),
+        };
+        let new = vec![
+            row(0, 20, 20.0, "new"),
+            row(1, 20, 20.0, "new"),
+            row(2, 20, 20.0, "new"),
+        ];
+        let earlier = vec![
+            row(0, 21, 21.0, "old"), // more visits: taken
+            row(1, 20, 20.0, "old"), // a tie: the new row stays
+            row(2, 19, 19.0, "old"), // worse: the new row stays
+            row(3, 18, 18.0, "old"), // a case the evaluations lack: added
+        ];
+        let f = Path::new("old.csv");
+        let got = include(new.clone(), earlier, f).unwrap();
+        let planners: Vec<(usize, &str)> = got
+            .iter()
+            .map(|b| (b.case_index, b.planner.as_str()))
+            .collect();
+        assert_eq!(planners, [(0, "old"), (1, "new"), (2, "new"), (3, "old")]);
+        let mut other = row(1, 25, 25.0, "old");
+        other.seed = 7;
+        let e = include(new, vec![other], f).unwrap_err().to_string();
+        assert!(
+            e.contains("old.csv") && e.contains("case-0001") && e.contains("seed 7"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -45,6 +45,9 @@ pub struct BeamConfig {
     pub polish: usize,
     /// See `polish`.
     pub kick: usize,
+    /// See `polish`: insertions and replacements try the `near` unvisited debris cheapest to
+    /// reach ([`LocalConfig::near`]; 0: all).
+    pub near: usize,
 }
 
 impl Default for BeamConfig {
@@ -56,6 +59,7 @@ impl Default for BeamConfig {
             base: BaseSpec::Greedy(crate::baselines::Score::Ratio),
             polish: 0,
             kick: LocalConfig::default().kick,
+            near: LocalConfig::default().near,
         }
     }
 }
@@ -175,6 +179,7 @@ impl Beam {
                 evals: self.cfg.polish,
                 kick: self.cfg.kick,
                 seed: self.seed,
+                near: self.cfg.near,
             };
             let (plan, stats) = local::improve(root, best, &cfg);
             self.last.polish = stats;

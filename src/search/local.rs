@@ -42,6 +42,9 @@ pub struct LocalConfig {
     pub kick: usize,
     /// Seed of the kicks.
     pub seed: u64,
+    /// Insertions and replacements at a position try only the `near` unvisited debris
+    /// cheapest to reach from there (greedy-ratio's cost); 0: every unvisited debris.
+    pub near: usize,
 }
 
 impl Default for LocalConfig {
@@ -50,6 +53,7 @@ impl Default for LocalConfig {
             evals: 0,
             kick: 3,
             seed: 0,
+            near: 0,
         }
     }
 }
@@ -90,6 +94,9 @@ struct Current<'a> {
     gained: Vec<f64>,
     /// Debris among `plan[p..]`.
     debris_after: Vec<usize>,
+    /// `reach[p]`: the debris valid at `states[p]`, cheapest first by greedy-ratio's cost,
+    /// once a search with [`LocalConfig::near`] has asked (kept while `states[p]` is).
+    reach: Vec<Option<Vec<usize>>>,
 }
 
 impl<'a> Current<'a> {
@@ -100,6 +107,7 @@ impl<'a> Current<'a> {
             states: vec![root.clone()],
             gained: vec![0.0],
             debris_after: Vec::new(),
+            reach: vec![None],
         };
         c.extend(actions);
         c
@@ -112,6 +120,7 @@ impl<'a> Current<'a> {
                 self.plan.push(a);
                 self.gained.push(self.gained.last().expect("root") + r);
                 self.states.push(s);
+                self.reach.push(None);
             }
         }
         let n = self.states[0].n_debris();
@@ -127,6 +136,7 @@ impl<'a> Current<'a> {
         self.plan.truncate(p);
         self.states.truncate(p + 1);
         self.gained.truncate(p + 1);
+        self.reach.truncate(p + 1);
         self.extend(actions);
     }
 
@@ -142,6 +152,9 @@ impl<'a> Current<'a> {
 struct Search<'a> {
     scratch: Replay<'a>,
     head: Vec<usize>,
+    /// The unvisited debris tried at a position.
+    cands: Vec<usize>,
+    near: usize,
     stats: LocalStats,
     budget: usize,
     /// The rewards of a visit and of a refuel.
@@ -199,7 +212,6 @@ impl<'a> Search<'a> {
         let now = cur.value();
         let len = cur.plan.len();
         let n = cur.states[0].n_debris();
-        let end = cur.states[len].clone();
         let accept = |v: Value| {
             if gain {
                 v.reward > now.reward + 1e-9
@@ -227,8 +239,49 @@ impl<'a> Search<'a> {
                 _ => false,
             }
         };
+        // the debris the plan does not visit, all or the `near` cheapest to reach from `p`
+        let mut cands = std::mem::take(&mut self.cands);
+        cands.clear();
+        if self.near == 0 {
+            let end = &cur.states[len];
+            cands.extend((0..n).filter(|&d| !end.visited(d)));
+        } else {
+            let order = cur.reach[p].get_or_insert_with(|| {
+                let from = &cur.states[p];
+                let mut c: Vec<(f64, usize)> = (0..n)
+                    .filter_map(|d| from.ratio_cost(d).map(|c| (c, d)))
+                    .collect();
+                c.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                c.into_iter().map(|(_, d)| d).collect()
+            });
+            let end = &cur.states[len];
+            cands.extend(
+                order
+                    .iter()
+                    .copied()
+                    .filter(|&d| !end.visited(d))
+                    .take(self.near),
+            );
+        }
+        let found = self.change_at(cur, p, gain, &cands, accept, apply);
+        self.cands = cands;
+        found
+    }
+
+    /// [`improve_at`](Self::improve_at)'s changes at `p` with the debris `cands`.
+    fn change_at(
+        &mut self,
+        cur: &mut Current<'a>,
+        p: usize,
+        gain: bool,
+        cands: &[usize],
+        accept: impl Fn(Value) -> bool,
+        apply: impl Fn(&mut Self, &mut Current<'a>, usize) -> bool,
+    ) -> bool {
+        let len = cur.plan.len();
+        let n = cur.states[0].n_debris();
         // insert a debris the plan does not visit, or a refuel
-        for d in (0..n).filter(|&d| !end.visited(d)).chain([n]) {
+        for d in cands.iter().copied().chain([n]) {
             self.head.clear();
             self.head.push(d);
             if apply(self, cur, p) {
@@ -265,7 +318,7 @@ impl<'a> Search<'a> {
         }
         if a < n {
             // replace the debris by one the plan does not visit
-            for d in (0..n).filter(|&d| !end.visited(d)) {
+            for &d in cands {
                 self.head.clear();
                 self.head.push(d);
                 if apply(self, cur, p + 1) {
@@ -340,6 +393,8 @@ pub fn improve(root: &AdrEnv, plan: Plan, cfg: &LocalConfig) -> (Plan, LocalStat
     let mut search = Search {
         scratch: r0.clone(),
         head: Vec::new(),
+        cands: Vec::new(),
+        near: cfg.near,
         stats: LocalStats::default(),
         budget: cfg.evals,
         visit: root.config().reward_visit,
@@ -359,6 +414,7 @@ pub fn improve(root: &AdrEnv, plan: Plan, cfg: &LocalConfig) -> (Plan, LocalStat
             states: cur.states[..=at].to_vec(),
             gained: cur.gained[..=at].to_vec(),
             debris_after: Vec::new(),
+            reach: cur.reach[..=at].to_vec(),
         };
         next.extend(&tail);
         search.descend(&mut next);

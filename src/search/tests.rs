@@ -93,6 +93,16 @@ fn planners() -> Vec<(&'static str, Box<dyn Planner>)> {
             })),
         ),
         (
+            "beam-polished-near",
+            Box::new(Beam::new(BeamConfig {
+                width: 1,
+                top_k: 3,
+                polish: 300,
+                near: 2,
+                ..Default::default()
+            })),
+        ),
+        (
             "policy-rollout",
             Box::new(PolicyRollout::new(RolloutConfig {
                 top_k: 0,
@@ -557,21 +567,25 @@ fn local_search_returns_a_valid_plan_never_worse_than_its_start() {
                 start,
                 "evals = 0 changes nothing"
             );
-            let cfg = LocalConfig {
-                evals: 2000,
-                seed,
-                ..Default::default()
-            };
-            let (plan, stats) = improve(&env, start.clone(), &cfg);
-            assert!(stats.evals <= 2000, "{stats:?}");
-            assert!(
-                plan.reward >= start.reward,
-                "{sc:?} {seed}: {plan:?} < {start:?}"
-            );
-            let r = env.play(&plan.actions).expect("valid in the env");
-            assert!((r - plan.reward).abs() < 1e-9, "{sc:?} {seed}");
-            assert!((stats.gain - (plan.reward - start.reward)).abs() < 1e-9);
-            assert_eq!(improve(&env, start.clone(), &cfg).0, plan, "deterministic");
+            // every unvisited debris, or only the 3 cheapest to reach, at each position
+            for near in [0, 3] {
+                let cfg = LocalConfig {
+                    evals: 2000,
+                    seed,
+                    near,
+                    ..Default::default()
+                };
+                let (plan, stats) = improve(&env, start.clone(), &cfg);
+                assert!(stats.evals <= 2000, "{stats:?}");
+                assert!(
+                    plan.reward >= start.reward,
+                    "{sc:?} {seed} near {near}: {plan:?} < {start:?}"
+                );
+                let r = env.play(&plan.actions).expect("valid in the env");
+                assert!((r - plan.reward).abs() < 1e-9, "{sc:?} {seed}");
+                assert!((stats.gain - (plan.reward - start.reward)).abs() < 1e-9);
+                assert_eq!(improve(&env, start.clone(), &cfg).0, plan, "deterministic");
+            }
         }
     }
 }
@@ -601,6 +615,7 @@ fn local_search_puts_back_a_debris_taken_out_of_a_plan() {
             evals: 20_000,
             kick: 0,
             seed,
+            near: 0,
         };
         let (plan, _) = improve(&env, start, &cfg);
         assert!(
