@@ -13,6 +13,7 @@ from conftest import DATA, REPO
 
 NOMINAL = REPO / "checkpoints" / "nominal"
 OBJECTWISE = REPO / "checkpoints" / "objectwise-randomized"
+SORTED = REPO / "checkpoints" / "mlp-sorted"
 
 
 def replay(plan_steps, scenario, field_seed):
@@ -82,11 +83,13 @@ def test_plan_takes_arrays_csvs_and_missions():
     assert all(0.0 <= s["dv_left_m_s"] <= 500.0 for s in small)
 
 
-def test_policy_acts_like_the_evaluator():
-    """adr.Policy driving adr.AdrEnv plays the evaluator's plan for the checkpoint."""
-    pol = adr.Policy.load(NOMINAL)
-    assert pol.name == "nominal" and pol.obs_size == 626 and pol.n_actions == 51
-    row = adr.evaluate(checkpoints=[NOMINAL], scenarios="nominal", cases=2)[1]
+@pytest.mark.parametrize("ckpt", [NOMINAL, SORTED], ids=["env-order", "cost-order"])
+def test_policy_acts_like_the_evaluator(ckpt):
+    """adr.Policy driving adr.AdrEnv plays the evaluator's plan for the checkpoint (the
+    cost-ordered MLP too, whose logits come back in the env's action numbering)."""
+    pol = adr.Policy.load(ckpt)
+    assert pol.name == ckpt.name and pol.obs_size == 626 and pol.n_actions == 51
+    row = adr.evaluate(checkpoints=[ckpt], scenarios="nominal", cases=2)[1]
     env = adr.AdrEnv()
     obs, _ = env.reset(seed=1001)
     played = []

@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::Device;
 
 use crate::env::{AdrEnv, EnvConfig};
 use crate::error::Result;
@@ -112,11 +112,7 @@ impl PolicyNet for NetEval {
         logits: &mut Vec<f32>,
         values: &mut Vec<f32>,
     ) {
-        let os = obs.len() / batch.max(1);
-        let x = Tensor::<2>::from_data(TensorData::new(obs.to_vec(), [batch, os]), &self.device);
-        let (l, v) = self.model.forward(x);
-        *logits = l.into_data().try_to_vec::<f32>().expect("f32 logits");
-        *values = v.into_data().try_to_vec::<f32>().expect("f32 values");
+        (*logits, *values) = self.model.forward_host(obs, batch, &self.device);
     }
 }
 

@@ -154,6 +154,26 @@ impl MlpActorCritic {
         let value = self.vf.forward(x).flatten::<1>(0, 1);
         (logits, value)
     }
+
+    /// The policy network's half of [`forward`](Self::forward) (the split PPO update runs the
+    /// two networks apart).
+    pub(crate) fn logits(&self, obs: Tensor<2>) -> Tensor<2> {
+        if !self.sort_rows {
+            return self.pi.forward(obs);
+        }
+        let (x, order) = sort_debris_rows(obs);
+        unsort_debris_logits(self.pi.forward(x), order)
+    }
+
+    /// The value network's half of [`forward`](Self::forward).
+    pub(crate) fn value(&self, obs: Tensor<2>) -> Tensor<1> {
+        let x = if self.sort_rows {
+            sort_debris_rows(obs).0
+        } else {
+            obs
+        };
+        self.vf.forward(x).flatten::<1>(0, 1)
+    }
 }
 
 /// The observation with its debris rows sorted by greedy-ratio's cost, valid rows first
@@ -175,6 +195,24 @@ fn sort_debris_rows(obs: Tensor<2>) -> (Tensor<2>, Tensor<2, Int>) {
     let idx = order.clone().reshape([b, k, 1]).expand([b, k, N_ROW]);
     let sorted = rows.gather(1, idx).reshape([b, k * N_ROW]);
     (Tensor::cat(vec![head, sorted, station], 1), order)
+}
+
+/// Row `d` (debris `d`, or the station after the last debris) of one observation.
+fn object_row(obs: &[f32], d: usize) -> &[f32] {
+    &obs[N_GLOBAL + d * N_ROW..N_GLOBAL + (d + 1) * N_ROW]
+}
+
+/// The cost order of one observation's `k` debris rows, as [`sort_debris_rows`] computes it
+/// (the same f32 key), on the host; ties in index order.
+fn cost_order(obs: &[f32], k: usize) -> Vec<usize> {
+    let key = |d: usize| {
+        let r = object_row(obs, d);
+        r[4] + r[5] + (r[2] + r[3]) * 1e-3 + (-r[1] + 1.0) * 10.0
+    };
+    let keys: Vec<f32> = (0..k).map(key).collect();
+    let mut order: Vec<usize> = (0..k).collect();
+    order.sort_by(|&a, &b| keys[a].total_cmp(&keys[b]));
+    order
 }
 
 /// Logits over the sorted rows of [`sort_debris_rows`] back in the env's action order.
@@ -367,6 +405,50 @@ impl ActorCritic {
             ActorCritic::Mlp(m) => m.forward(obs),
             ActorCritic::Objectwise(m) => m.forward(obs),
         }
+    }
+
+    /// Inference on `batch` host rows: [`forward`](Self::forward), its logits and values read
+    /// back. The cost-ordered MLP sorts each row's debris on the host instead of in the graph
+    /// (the same order; at the batch sizes of acting and search, the sort's half-dozen tensor
+    /// operations cost more than the network).
+    pub fn forward_host(&self, obs: &[f32], batch: usize, device: &Device) -> (Vec<f32>, Vec<f32>) {
+        let os = obs.len() / batch.max(1);
+        let tensor = |x: Vec<f32>| Tensor::<2>::from_data(TensorData::new(x, [batch, os]), device);
+        let read = |(l, v): (Tensor<2>, Tensor<1>)| {
+            (
+                l.into_data().try_to_vec::<f32>().expect("f32 logits"),
+                v.into_data().try_to_vec::<f32>().expect("f32 values"),
+            )
+        };
+        let m = match self {
+            ActorCritic::Mlp(m) if m.sort_rows => m,
+            _ => return read(self.forward(tensor(obs.to_vec()))),
+        };
+        let k = (os - N_GLOBAL) / N_ROW - 1;
+        let mut sorted = Vec::with_capacity(obs.len());
+        let mut orders = Vec::with_capacity(batch);
+        for row in obs.chunks_exact(os) {
+            let order = cost_order(row, k);
+            sorted.extend_from_slice(&row[..N_GLOBAL]);
+            for &d in &order {
+                sorted.extend_from_slice(object_row(row, d));
+            }
+            sorted.extend_from_slice(object_row(row, k)); // the station row stays last
+            orders.push(order);
+        }
+        let x = tensor(sorted);
+        let (l, v) = read((m.pi.forward(x.clone()), m.vf.forward(x).flatten::<1>(0, 1)));
+        let mut logits = l.clone();
+        for ((out, got), order) in logits
+            .chunks_exact_mut(k + 1)
+            .zip(l.chunks_exact(k + 1))
+            .zip(&orders)
+        {
+            for (j, &d) in order.iter().enumerate() {
+                out[d] = got[j];
+            }
+        }
+        (logits, v)
     }
 
     /// Check that this network can act on observations of `n_debris` debris.
@@ -589,6 +671,14 @@ mod tests {
         }
         assert!((l_sorted[50] - l_host[50]).abs() < 1e-6);
         assert!((v_sorted - v_host).abs() < 1e-6);
+        // inference sorts on the host to the same effect
+        let d = crate::ppo::default_device();
+        let two = [obs.clone(), obs.clone()].concat();
+        let (l2, v2) = sorted.forward_host(&two, 2, &d);
+        for k in (0..51).filter(|&k| k == 50 || !tied(k)) {
+            assert!((l2[k] - l_sorted[k]).abs() < 1e-6 && (l2[51 + k] - l_sorted[k]).abs() < 1e-6);
+        }
+        assert!((v2[0] - v_sorted).abs() < 1e-6 && (v2[1] - v_sorted).abs() < 1e-6);
         // renumbering the debris permutes the logits alike and leaves the value alone
         let perm: Vec<usize> = (0..50).map(|i| (i * 7 + 3) % 50).collect();
         let mut p = obs[..14].to_vec();

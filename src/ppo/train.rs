@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use crate::ppo::adam;
 use burn::module::Module;
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::Device;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -213,13 +213,7 @@ pub(crate) fn forward_cpu(
     rows: usize,
     device: &Device,
 ) -> (Vec<f32>, Vec<f32>) {
-    let os = obs.len() / rows;
-    let x = Tensor::<2>::from_data(TensorData::new(obs.to_vec(), [rows, os]), device);
-    let (logits, values) = model.forward(x);
-    (
-        logits.into_data().try_to_vec::<f32>().expect("f32 logits"),
-        values.into_data().try_to_vec::<f32>().expect("f32 values"),
-    )
+    model.forward_host(obs, rows, device)
 }
 
 /// Mean debris visited by the deterministic masked policy on the fixed held-out fields

@@ -280,7 +280,7 @@ fn split_grads(
     let (ent_coef, vf_coef) = (cfg.ent_coef as f32, cfg.vf_coef as f32);
     let ((pi, mut gp), (vl, mut gv)) = rayon::join(
         || {
-            let pt = policy_terms(m.pi.forward(obs_tensor(mb, device)), mb, clip_range, device);
+            let pt = policy_terms(m.logits(obs_tensor(mb, device)), mb, clip_range, device);
             let loss = pt.policy_gradient.clone() + pt.entropy.clone().mul_scalar(ent_coef);
             let v = scalars(vec![
                 pt.policy_gradient.detach(),
@@ -294,7 +294,7 @@ fn split_grads(
             )
         },
         || {
-            let values = m.vf.forward(obs_tensor(mb, device)).flatten::<1>(0, 1);
+            let values = m.value(obs_tensor(mb, device));
             let vl = value_term(values, mb, cfg, device);
             let v = scalars(vec![vl.clone().detach()])[0];
             let loss = vl.mul_scalar(vf_coef).mul_scalar(w);
@@ -716,38 +716,45 @@ mod tests {
 
     #[test]
     fn the_mlp_split_equals_one_backward_pass_through_the_summed_loss() {
-        use crate::ppo::config::PolicyConfig;
+        use crate::ppo::config::{PolicyConfig, RowOrder};
         use rand::SeedableRng;
         let d = dev().autodiff();
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
-        let model = ActorCritic::new(&PolicyConfig::default(), 50, &mut rng, &d).unwrap();
-        assert!(matches!(model, ActorCritic::Mlp(_)));
-        let mb = random_minibatch(24, &mut rng);
-        let ids = param_ids(&model);
-        assert_eq!(
-            ids.len(),
-            12,
-            "weight and bias of 3 layers in each of 2 networks"
-        );
-        for clip_vf in [None, Some(0.3)] {
-            let cfg = PpoConfig {
-                ent_coef: 0.01,
-                vf_coef: 0.7,
-                clip_range_vf: clip_vf,
+        // the env's row order and the cost order (rows sorted inside both networks)
+        for row_order in [RowOrder::Given, RowOrder::Cost] {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+            let pc = PolicyConfig {
+                row_order,
                 ..Default::default()
             };
-            // the reference: the summed loss of both networks, one backward pass
-            let loss = ppo_loss(&model, &mb, &cfg, 0.2, &d);
-            let want = loss.stats();
-            let g_ref = GradientsParams::from_grads(loss.total.backward(), &model);
-            let (got, g) = sharded_grads(&model, &mb, 1, &ids, &cfg, 0.2, &d);
-            assert_eq!(got, want, "loss statistics, clip_range_vf {clip_vf:?}");
-            for &(id, r) in &ids {
-                assert_eq!(
-                    grad_vec(&g, id, r),
-                    grad_vec(&g_ref, id, r),
-                    "parameter {id:?}"
-                );
+            let model = ActorCritic::new(&pc, 50, &mut rng, &d).unwrap();
+            assert!(matches!(model, ActorCritic::Mlp(_)));
+            let mb = random_minibatch(24, &mut rng);
+            let ids = param_ids(&model);
+            assert_eq!(
+                ids.len(),
+                12,
+                "weight and bias of 3 layers in each of 2 networks"
+            );
+            for clip_vf in [None, Some(0.3)] {
+                let cfg = PpoConfig {
+                    ent_coef: 0.01,
+                    vf_coef: 0.7,
+                    clip_range_vf: clip_vf,
+                    ..Default::default()
+                };
+                // the reference: the summed loss of both networks, one backward pass
+                let loss = ppo_loss(&model, &mb, &cfg, 0.2, &d);
+                let want = loss.stats();
+                let g_ref = GradientsParams::from_grads(loss.total.backward(), &model);
+                let (got, g) = sharded_grads(&model, &mb, 1, &ids, &cfg, 0.2, &d);
+                assert_eq!(got, want, "loss statistics, clip_range_vf {clip_vf:?}");
+                for &(id, r) in &ids {
+                    assert_eq!(
+                        grad_vec(&g, id, r),
+                        grad_vec(&g_ref, id, r),
+                        "parameter {id:?}, {row_order:?}"
+                    );
+                }
             }
         }
     }

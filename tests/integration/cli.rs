@@ -583,7 +583,8 @@ fn search_planners_best_known_and_gap_column() {
     }
     // polished by local search: no case loses a visit or reward, changed rows say so (the
     // command replays every plan before it writes)
-    let p = best_known(&d.path().join("best_polished.csv"), &["--polish", "20000"]);
+    let p_path = d.path().join("best_polished.csv");
+    let p = best_known(&p_path, &["--polish", "20000"]);
     assert_eq!(p.len(), b.len());
     for (q, k) in p.iter().zip(&b) {
         assert_eq!((&q.scenario, q.case_index), (&k.scenario, k.case_index));
@@ -596,6 +597,29 @@ fn search_planners_best_known_and_gap_column() {
             assert_eq!(q.planner, format!("{} + polish=20000", k.planner));
         }
     }
+    // rebuilt beside the polished file (`--include`): its better plans are kept, so the result
+    // equals it; an included file of other fields is refused, naming it
+    let i = best_known(
+        &d.path().join("best_included.csv"),
+        &["--include", p_path.to_str().unwrap()],
+    );
+    assert_eq!(i, p);
+    let mut other = p.clone();
+    other[0].seed = 7;
+    let bad = d.path().join("best_other.csv");
+    adr::eval::best::write_csv(&bad, &other).unwrap();
+    let o = eval_bin()
+        .args(["best-known", "--seed", "1000", "--include"])
+        .arg(&bad)
+        .arg("--out")
+        .arg(d.path().join("never.csv"))
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("best_other.csv") && e.contains("seed 7"), "{e}");
+    assert!(!d.path().join("never.csv").exists());
     // the gap column: greedy-ratio's gap is its mean shortfall against those best plans
     let o = eval_bin()
         .args([
