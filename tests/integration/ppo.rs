@@ -232,29 +232,22 @@ fn checkpoint_integrity_is_verified_on_load() {
     let e = load_err(&d);
     assert!(e.contains("another checkpoint"), "{e}");
 
-    // meta.json's activation edited
-    let d = copy("edited");
-    let text = std::fs::read_to_string(d.join("meta.json")).unwrap();
-    assert!(text.contains("\"activation\": \"tanh\""));
-    std::fs::write(
-        d.join("meta.json"),
-        text.replacen("\"activation\": \"tanh\"", "\"activation\": \"relu\"", 1),
-    )
-    .unwrap();
-    let e = load_err(&d);
-    assert!(e.contains("meta.json") && e.contains("activation"), "{e}");
-
-    // meta.json's row order edited: the same weights would read the rows in another order
-    let d = copy("reordered");
-    let text = std::fs::read_to_string(d.join("meta.json")).unwrap();
-    assert!(text.contains("\"row_order\": \"given\""));
-    std::fs::write(
-        d.join("meta.json"),
-        text.replacen("\"row_order\": \"given\"", "\"row_order\": \"cost\"", 1),
-    )
-    .unwrap();
-    let e = load_err(&d);
-    assert!(e.contains("meta.json") && e.contains("row_order"), "{e}");
+    // meta.json's `key` edited from `from` to `to`: refused, naming the file and the key
+    let edited = |name: &str, key: &str, from: &str, to: &str| {
+        let d = copy(name);
+        let text = std::fs::read_to_string(d.join("meta.json")).unwrap();
+        let (a, b) = (
+            format!("\"{key}\": \"{from}\""),
+            format!("\"{key}\": \"{to}\""),
+        );
+        assert!(text.contains(&a), "{a}");
+        std::fs::write(d.join("meta.json"), text.replacen(&a, &b, 1)).unwrap();
+        let e = load_err(&d);
+        assert!(e.contains("meta.json") && e.contains(key), "{e}");
+    };
+    edited("edited", "activation", "tanh", "relu");
+    // the same weights would read the rows in another order
+    edited("reordered", "row_order", "given", "cost");
 
     // NaN weights, saved with a correct hash
     struct Nan;
@@ -294,6 +287,28 @@ fn checkpoint_integrity_is_verified_on_load() {
     checkpoint::load_model(&d, &device).unwrap();
 }
 
+/// [`tiny`] with a one-layer MLP, distilling greedy-ratio for `rounds` rounds of `episodes`
+/// episodes and `epochs` epochs.
+fn distill_greedy(
+    dir: &std::path::Path,
+    rounds: usize,
+    episodes: usize,
+    epochs: usize,
+) -> TrainConfig {
+    let mut cfg = tiny(dir);
+    cfg.policy.hidden = vec![64];
+    cfg.distill = Some(adr::ppo::distill::DistillConfig {
+        expert: "greedy-ratio".into(),
+        rounds,
+        episodes,
+        epochs,
+        batch_size: 64,
+        learning_rate: 3e-3,
+        ..Default::default()
+    });
+    cfg
+}
+
 /// DAgger distillation of greedy-ratio into a small MLP: the network comes to agree with its
 /// expert on most states, ends near the expert's own held-out score, and the run writes its
 /// checkpoints (verified on load) and metrics.
@@ -302,18 +317,8 @@ fn distillation_learns_its_expert() {
     use adr::baselines::{Greedy, Score};
     use adr::planner::FnFactory;
     let dir = tempfile::tempdir().unwrap();
-    let mut cfg = tiny(dir.path());
-    cfg.policy.hidden = vec![64];
+    let mut cfg = distill_greedy(dir.path(), 4, 24, 20);
     cfg.eval_episodes = 16;
-    cfg.distill = Some(adr::ppo::distill::DistillConfig {
-        expert: "greedy-ratio".into(),
-        rounds: 4,
-        episodes: 24,
-        epochs: 20,
-        batch_size: 64,
-        learning_rate: 3e-3,
-        ..Default::default()
-    });
     let expert = FnFactory::new("greedy-ratio", || Box::new(Greedy(Score::Ratio)));
     let s = adr::ppo::distill::distill(&cfg, &expert, false, false, None).unwrap();
     assert_eq!(s.rounds.len(), 4);
@@ -360,20 +365,9 @@ fn the_cost_ordered_mlp_learns_greedy_at_once() {
     use adr::planner::FnFactory;
     let run = |row_order| {
         let dir = tempfile::tempdir().unwrap();
-        let mut cfg = tiny(dir.path());
-        cfg.policy.hidden = vec![64];
+        let mut cfg = distill_greedy(dir.path(), 2, 16, 10);
         cfg.policy.row_order = row_order;
-        cfg.eval_episodes = 8;
-        cfg.distill = Some(adr::ppo::distill::DistillConfig {
-            expert: "greedy-ratio".into(),
-            rounds: 2,
-            episodes: 16,
-            epochs: 10,
-            batch_size: 64,
-            learning_rate: 3e-3,
-            permute_debris: false,
-            ..Default::default()
-        });
+        cfg.distill.as_mut().unwrap().permute_debris = false;
         let expert = FnFactory::new("greedy-ratio", || Box::new(Greedy(Score::Ratio)));
         let s = adr::ppo::distill::distill(&cfg, &expert, false, false, None).unwrap();
         (s.rounds.last().unwrap().agreement, dir)
