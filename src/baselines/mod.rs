@@ -27,9 +27,7 @@ impl Score {
         match self {
             Score::Dv => tr.dv_km_s,
             Score::Time => tr.dt_s,
-            Score::Ratio => {
-                tr.dv_km_s / env.dv_rem_km_s().max(1e-6) + tr.dt_s / env.t_rem_s().max(1.0)
-            }
+            Score::Ratio => tr.ratio(env.dv_rem_km_s(), env.t_rem_s()),
         }
     }
 }

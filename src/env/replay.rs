@@ -77,12 +77,10 @@ impl Replay<'_> {
         reserve_ok.then_some(tr)
     }
 
-    /// Greedy-ratio's cost of action `a` here (the transfer's share of the Δv left plus its
-    /// share of the time left), if `a` is valid.
+    /// Greedy-ratio's cost of action `a` here ([`Transfer::ratio`]), if `a` is valid.
     pub fn ratio_cost(&self, a: usize) -> Option<f64> {
-        let tr = self.transfer(a)?;
         let t_rem = self.mission.duration_s - self.p.t;
-        Some(tr.dv_km_s / self.p.dv_rem.max(1e-6) + tr.dt_s / t_rem.max(1.0))
+        Some(self.transfer(a)?.ratio(self.p.dv_rem, t_rem))
     }
 
     /// Take action `a` if it is valid here, returning its reward; otherwise change nothing and

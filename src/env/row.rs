@@ -131,6 +131,13 @@ impl Transfer {
         feasible: false,
         option: u16::MAX,
     };
+
+    /// Greedy-ratio's cost of this transfer (spec §8.1): its share of the Δv left plus its share
+    /// of the time left.
+    #[inline]
+    pub fn ratio(&self, dv_rem_km_s: f64, t_rem_s: f64) -> f64 {
+        self.dv_km_s / dv_rem_km_s.max(1e-6) + self.dt_s / t_rem_s.max(1.0)
+    }
 }
 
 /// Per-field tables shared by an environment and all its clones.

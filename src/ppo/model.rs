@@ -144,35 +144,42 @@ impl MlpActorCritic {
     /// # Shapes
     /// obs `[B, obs_size]` → logits `[B, n_actions]`, value `[B]`.
     pub fn forward(&self, obs: Tensor<2>) -> (Tensor<2>, Tensor<1>) {
-        if !self.sort_rows {
-            let logits = self.pi.forward(obs.clone());
-            let value = self.vf.forward(obs).flatten::<1>(0, 1);
-            return (logits, value);
-        }
-        let (x, order) = sort_debris_rows(obs);
-        let logits = unsort_debris_logits(self.pi.forward(x.clone()), order);
-        let value = self.vf.forward(x).flatten::<1>(0, 1);
-        (logits, value)
+        let (x, order) = self.input(obs);
+        (
+            self.policy(x.clone(), order),
+            self.vf.forward(x).flatten::<1>(0, 1),
+        )
     }
 
     /// The policy network's half of [`forward`](Self::forward) (the split PPO update runs the
     /// two networks apart).
     pub(crate) fn logits(&self, obs: Tensor<2>) -> Tensor<2> {
-        if !self.sort_rows {
-            return self.pi.forward(obs);
-        }
-        let (x, order) = sort_debris_rows(obs);
-        unsort_debris_logits(self.pi.forward(x), order)
+        let (x, order) = self.input(obs);
+        self.policy(x, order)
     }
 
     /// The value network's half of [`forward`](Self::forward).
     pub(crate) fn value(&self, obs: Tensor<2>) -> Tensor<1> {
-        let x = if self.sort_rows {
-            sort_debris_rows(obs).0
+        self.vf.forward(self.input(obs).0).flatten::<1>(0, 1)
+    }
+
+    /// What both networks read: the observation, or its rows sorted with their order.
+    fn input(&self, obs: Tensor<2>) -> (Tensor<2>, Option<Tensor<2, Int>>) {
+        if self.sort_rows {
+            let (x, order) = sort_debris_rows(obs);
+            (x, Some(order))
         } else {
-            obs
-        };
-        self.vf.forward(x).flatten::<1>(0, 1)
+            (obs, None)
+        }
+    }
+
+    /// The policy network's logits for input `x`, in the env's action order.
+    fn policy(&self, x: Tensor<2>, order: Option<Tensor<2, Int>>) -> Tensor<2> {
+        let logits = self.pi.forward(x);
+        match order {
+            Some(order) => unsort_debris_logits(logits, order),
+            None => logits,
+        }
     }
 }
 

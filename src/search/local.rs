@@ -242,8 +242,8 @@ impl<'a> Search<'a> {
         // the debris the plan does not visit, all or the `near` cheapest to reach from `p`
         let mut cands = std::mem::take(&mut self.cands);
         cands.clear();
+        let end = &cur.states[len];
         if self.near == 0 {
-            let end = &cur.states[len];
             cands.extend((0..n).filter(|&d| !end.visited(d)));
         } else {
             let order = cur.reach[p].get_or_insert_with(|| {
@@ -254,7 +254,6 @@ impl<'a> Search<'a> {
                 c.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
                 c.into_iter().map(|(_, d)| d).collect()
             });
-            let end = &cur.states[len];
             cands.extend(
                 order
                     .iter()

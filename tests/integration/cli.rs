@@ -6,6 +6,20 @@ fn eval_bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_adr-eval"))
 }
 
+/// `adr-eval --planners greedy-ratio --scenarios SCENARIOS --cases CASES`, for more arguments.
+fn greedy_eval(scenarios: &str, cases: &str) -> Command {
+    let mut c = eval_bin();
+    c.args([
+        "--planners",
+        "greedy-ratio",
+        "--scenarios",
+        scenarios,
+        "--cases",
+        cases,
+    ]);
+    c
+}
+
 fn train_bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_adr-train"))
 }
@@ -111,15 +125,7 @@ fn sharded_then_merged_equals_unsharded() {
     // shards that are not one run, each once, are refused by name
     run(&["--shard", "1/2", "--seed", "1001"], "s1-other-seed");
     run(&["--shard", "1/3"], "s1-of-3");
-    let o = eval_bin()
-        .args([
-            "--planners",
-            "greedy-ratio",
-            "--scenarios",
-            "time,fuel",
-            "--cases",
-            "5",
-        ])
+    let o = greedy_eval("time,fuel", "5")
         .args(["--no-plots", "--shard", "1/2", "--out"])
         .arg(d.path().join("s1-one-planner"))
         .output()
@@ -621,17 +627,8 @@ fn search_planners_best_known_and_gap_column() {
     assert!(e.contains("best_other.csv") && e.contains("seed 7"), "{e}");
     assert!(!d.path().join("never.csv").exists());
     // the gap column: greedy-ratio's gap is its mean shortfall against those best plans
-    let o = eval_bin()
-        .args([
-            "--planners",
-            "greedy-ratio",
-            "--scenarios",
-            "time,fuel",
-            "--cases",
-            "3",
-            "--no-plots",
-            "--best-known",
-        ])
+    let o = greedy_eval("time,fuel", "3")
+        .args(["--no-plots", "--best-known"])
         .arg(&best)
         .arg("--out")
         .arg(d.path().join("g"))
@@ -659,19 +656,8 @@ fn search_planners_best_known_and_gap_column() {
         assert!((got - want).abs() < 1e-12, "{sc}: gap {got} vs {want}");
     }
     // a best-known file of other cases is refused
-    let o = eval_bin()
-        .args([
-            "--planners",
-            "greedy-ratio",
-            "--scenarios",
-            "time",
-            "--cases",
-            "3",
-            "--seed",
-            "7",
-            "--no-plots",
-            "--best-known",
-        ])
+    let o = greedy_eval("time", "3")
+        .args(["--seed", "7", "--no-plots", "--best-known"])
         .arg(&best)
         .arg("--out")
         .arg(d.path().join("h"))
@@ -686,15 +672,7 @@ fn search_planners_best_known_and_gap_column() {
 #[test]
 fn a_closed_stdout_pipe_ends_the_program_quietly() {
     let d = tempfile::tempdir().unwrap();
-    let mut child = eval_bin()
-        .args([
-            "--planners",
-            "greedy-ratio",
-            "--scenarios",
-            "time",
-            "--cases",
-            "2",
-        ])
+    let mut child = greedy_eval("time", "2")
         .args(["--no-plots", "--out"])
         .arg(d.path())
         .stdout(std::process::Stdio::piped())
