@@ -13,12 +13,16 @@
 #                                          (100 simulations), nominal missions,    ~12 min
 #   stage 2  configs/mlp-sorted-2.toml     PUCT with 400 simulations, the three
 #                                          missions in turn, learning rate decayed, ~13 min
+# and an object-wise network with one self-attention block over the objects, from scratch:
+#            configs/objectwise-attention.toml  expert PUCT over the object-wise DR policy
+#                                          (100 simulations), the three missions,  ~50 min
 # (2 cores, each alone; the evaluations take about 5 min.)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --locked
 bin=target/release
-for name in mlp-distilled mlp-distilled-2 mlp-distilled-3 mlp-sorted mlp-sorted-2; do
+for name in mlp-distilled mlp-distilled-2 mlp-distilled-3 mlp-sorted mlp-sorted-2 \
+    objectwise-attention; do
     $bin/adr-train --config configs/$name.toml --quiet --overwrite
     mkdir -p checkpoints/$name
     cp runs/$name/best/{model.bpk,meta.json} runs/$name/metrics.csv checkpoints/$name/
@@ -31,3 +35,6 @@ $bin/adr-eval checkpoints/mlp-sorted-2 checkpoints/mlp-sorted \
     checkpoints/nominal checkpoints/randomized \
     --planners greedy-ratio,rollout --cases 100 --no-plots \
     --best-known results/best_known.csv --out results/distill
+# the object-wise networks acting alone
+$bin/adr-eval checkpoints/objectwise-attention checkpoints/objectwise-randomized \
+    --cases 100 --no-plots --best-known results/best_known.csv --out results/distill/objectwise

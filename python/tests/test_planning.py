@@ -14,6 +14,7 @@ from conftest import DATA, REPO
 NOMINAL = REPO / "checkpoints" / "nominal"
 OBJECTWISE = REPO / "checkpoints" / "objectwise-randomized"
 SORTED = REPO / "checkpoints" / "mlp-sorted"
+ATTENTION = REPO / "checkpoints" / "objectwise-attention"
 
 
 def replay(plan_steps, scenario, field_seed):
@@ -83,10 +84,13 @@ def test_plan_takes_arrays_csvs_and_missions():
     assert all(0.0 <= s["dv_left_m_s"] <= 500.0 for s in small)
 
 
-@pytest.mark.parametrize("ckpt", [NOMINAL, SORTED], ids=["env-order", "cost-order"])
+@pytest.mark.parametrize(
+    "ckpt", [NOMINAL, SORTED, ATTENTION], ids=["env-order", "cost-order", "attention"]
+)
 def test_policy_acts_like_the_evaluator(ckpt):
     """adr.Policy driving adr.AdrEnv plays the evaluator's plan for the checkpoint (the
-    cost-ordered MLP too, whose logits come back in the env's action numbering)."""
+    cost-ordered MLP too, whose logits come back in the env's action numbering, and the
+    object-wise network with attention)."""
     pol = adr.Policy.load(ckpt)
     assert pol.name == ckpt.name and pol.obs_size == 626 and pol.n_actions == 51
     row = adr.evaluate(checkpoints=[ckpt], scenarios="nominal", cases=2)[1]

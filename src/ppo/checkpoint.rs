@@ -42,6 +42,10 @@ pub struct Architecture {
     /// Order of the debris rows the MLP reads (recorded only when not the env's own).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub row_order: Option<RowOrder>,
+    /// The object-wise network's attention, `[blocks, heads]` (recorded only when it has
+    /// some: the head count changes no shape).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub attention: Option<[usize; 2]>,
     /// Shape of every parameter tensor, in the module's order.
     pub shapes: Vec<Vec<usize>>,
     /// Number of scalar parameters.
@@ -57,6 +61,8 @@ impl Architecture {
             object_activation: (policy.kind == PolicyKind::Objectwise)
                 .then_some(policy.object_activation),
             row_order: (policy.row_order != RowOrder::Given).then_some(policy.row_order),
+            attention: (policy.kind == PolicyKind::Objectwise && policy.attention_blocks > 0)
+                .then_some([policy.attention_blocks, policy.attention_heads]),
             shapes: model.param_shapes(),
             parameters: model.num_params(),
         }
@@ -78,6 +84,7 @@ impl Architecture {
                 dbg(&self.object_activation),
             ),
             ("row_order", dbg(&recorded.row_order), dbg(&self.row_order)),
+            ("attention", dbg(&recorded.attention), dbg(&self.attention)),
             ("shapes", dbg(&recorded.shapes), dbg(&self.shapes)),
             (
                 "parameters",
@@ -448,4 +455,49 @@ pub fn upgrade(dir: &Path, device: &Device) -> Result<Meta> {
     let text = serde_json::to_string_pretty(&m).map_err(|e| Error::Other(e.to_string()))?;
     write_atomic(&p, text.as_bytes())?;
     load_model(dir, device).map(|(_, m)| m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    /// An object-wise network with attention saves and loads to the same outputs, and its
+    /// head count (which changes no shape) is checked on load.
+    #[test]
+    fn attention_round_trips_and_its_head_count_is_checked() {
+        let device = crate::ppo::default_device();
+        let policy = PolicyConfig {
+            kind: PolicyKind::Objectwise,
+            attention_blocks: 1,
+            attention_heads: 4,
+            ..Default::default()
+        };
+        let env = EnvConfig::default();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let model = ActorCritic::new(&policy, env.n_debris, &mut rng, &device).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let ck = dir.path().join("ck");
+        let meta = Meta::new(env.clone(), policy.clone(), 0, None);
+        write_dir(&ck, |d| save_model(d, &model, &meta)).unwrap();
+        let meta = read_meta(&ck).unwrap();
+        assert_eq!(meta.architecture.unwrap().attention, Some([1, 4]));
+        let (back, _) = load_model(&ck, &device).unwrap();
+        let obs = crate::env::AdrEnv::new(env, 2).unwrap().observation();
+        assert_eq!(
+            model.forward_host(&obs, 1, &device),
+            back.forward_host(&obs, 1, &device)
+        );
+        // meta.json edited to two heads: the same shapes, refused by name
+        let text = std::fs::read_to_string(ck.join("meta.json")).unwrap();
+        let from = "\"attention_heads\": 4";
+        assert!(text.contains(from), "{text}");
+        std::fs::write(
+            ck.join("meta.json"),
+            text.replacen(from, "\"attention_heads\": 2", 1),
+        )
+        .unwrap();
+        let e = load_model(&ck, &device).unwrap_err().to_string();
+        assert!(e.contains("meta.json") && e.contains("attention"), "{e}");
+    }
 }

@@ -271,6 +271,13 @@ pub struct PolicyConfig {
     /// Order of the debris rows the MLP reads (MLP only; the object-wise network is
     /// equivariant already).
     pub row_order: RowOrder,
+    /// Self-attention blocks between the object-wise trunk's first and second layers
+    /// (object-wise only; 0: none, each object is scored alone). Each block adds
+    /// multi-head attention over all 51 object embeddings to every embedding (a residual), so
+    /// an object's score can depend on the others: which debris lie near it, what is left.
+    pub attention_blocks: usize,
+    /// Heads of each attention block; must divide `object_hidden[0]`.
+    pub attention_heads: usize,
 }
 
 impl Default for PolicyConfig {
@@ -283,6 +290,8 @@ impl Default for PolicyConfig {
             object_activation: Activation::Relu,
             value_hidden: vec![128, 128],
             row_order: RowOrder::Given,
+            attention_blocks: 0,
+            attention_heads: 4,
         }
     }
 }
@@ -482,6 +491,22 @@ impl TrainConfig {
                 "applies to kind = \"mlp\" only (the object-wise network reads every row alike)",
             ));
         }
+        if self.policy.attention_blocks > 0 {
+            if self.policy.kind != PolicyKind::Objectwise {
+                return Err(Error::config(
+                    "policy.attention_blocks",
+                    "applies to kind = \"objectwise\" only",
+                ));
+            }
+            let h = self.policy.object_hidden[0];
+            let heads = self.policy.attention_heads;
+            if heads == 0 || h % heads != 0 {
+                return Err(Error::config(
+                    "policy.attention_heads",
+                    format!("must be >= 1 and divide object_hidden[0] = {h} (got {heads})"),
+                ));
+            }
+        }
         if self.total_steps == 0 {
             return Err(Error::config("total_steps", "must be at least 1"));
         }
@@ -565,6 +590,34 @@ mod tests {
                 .unwrap_err()
                 .to_string();
         assert!(e.contains("policy.row_order") && e.contains("mlp"), "{e}");
+    }
+
+    #[test]
+    fn attention_needs_the_objectwise_network_and_heads_that_divide_its_width() {
+        let p = std::path::Path::new("c.toml");
+        let check = |text: &str| TrainConfig::from_toml(text, p).unwrap().validate();
+        let base = "[policy]\nkind = \"objectwise\"\nattention_blocks = 1\n";
+        assert!(check(base).is_ok());
+        let e = check("[policy]\nattention_blocks = 1\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("policy.attention_blocks") && e.contains("objectwise"),
+            "{e}"
+        );
+        for heads in [0, 3] {
+            let e = check(&format!("{base}attention_heads = {heads}\n"))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains("policy.attention_heads")
+                    && e.contains("64")
+                    && e.contains(&heads.to_string()),
+                "{e}"
+            );
+        }
+        // heads without blocks are a no-op, and accepted
+        assert!(check("[policy]\nattention_heads = 3\n").is_ok());
     }
 
     proptest::proptest! {

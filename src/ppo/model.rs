@@ -9,6 +9,7 @@
 
 use burn::module::{Module, ModuleVisitor, Param};
 use burn::nn::Linear;
+use burn::nn::attention::{MhaInput, MultiHeadAttention, MultiHeadAttentionConfig};
 use burn::tensor::{Device, IndexingUpdateOp, Int, Tensor, TensorData, activation};
 use nalgebra::DMatrix;
 use rand::Rng;
@@ -253,11 +254,19 @@ const OBJ_IN: usize = N_ROW + N_GLOBAL + 1;
 /// inputs, without materialising the concatenation). The value head pools the embeddings (mean
 /// and max over objects) with the global features into an MLP. Policy and value share the
 /// trunk, which halves the per-object cost; the MLP policy keeps SB3's separate networks.
+///
+/// With `policy.attention_blocks > 0`, self-attention blocks (burn's multi-head attention over
+/// the K objects, no mask) sit after the trunk's first layer, each adding its output to the
+/// embeddings: `e ← e + MHA(e, e, e)`. Attention is permutation-equivariant, so the network
+/// still is, but an object's logit can now depend on the other objects (a debris with cheap
+/// debris around it is worth more than an isolated one of the same cost), which a scorer that
+/// reads one row at a time cannot see.
 #[derive(Module, Debug)]
 pub struct ObjectwiseActorCritic {
     row_in: Linear,
     glob_in: Linear,
     station: Param<Tensor<1>>,
+    attention: Vec<MultiHeadAttention>,
     trunk: Vec<Linear>,
     pi_head: Linear,
     value: Mlp,
@@ -296,6 +305,17 @@ impl ObjectwiseActorCritic {
             TensorData::new(cols(N_ROW + N_GLOBAL, 1), [h1]),
             device,
         ));
+        let attention = (0..cfg.attention_blocks)
+            .map(|_| {
+                let mut m = MultiHeadAttentionConfig::new(h1, cfg.attention_heads).init(device);
+                // our own seeded orthogonal weights, as every other layer (burn's initialiser
+                // draws from its own generator)
+                for l in [&mut m.query, &mut m.key, &mut m.value, &mut m.output] {
+                    *l = orthogonal_linear(h1, h1, 1.0, rng, device);
+                }
+                m
+            })
+            .collect();
         let trunk = cfg
             .object_hidden
             .windows(2)
@@ -311,6 +331,7 @@ impl ObjectwiseActorCritic {
             row_in,
             glob_in,
             station,
+            attention,
             trunk,
             pi_head,
             value,
@@ -333,7 +354,11 @@ impl ObjectwiseActorCritic {
         flag[k - 1] = 1.0;
         let flag = Tensor::<3>::from_data(TensorData::new(flag, [1, k, 1]), &device);
         let st = self.station.val().reshape([1, 1, h1]) * flag; // [1, K, H1]
-        let mut e = self.act(r + g + st).reshape([b * k, h1]); // [B·K, H1]
+        let mut e = self.act(r + g + st); // [B, K, H1]
+        for a in &self.attention {
+            e = e.clone() + a.forward(MhaInput::self_attn(e)).context;
+        }
+        let mut e = e.reshape([b * k, h1]); // [B·K, H1]
         for l in &self.trunk {
             e = self.act(l.forward(e));
         }
@@ -356,7 +381,9 @@ impl ObjectwiseActorCritic {
                 .iter()
                 .map(|l| l.weight.dims().iter().product::<usize>())
                 .sum::<usize>()
-            + self.pi_head.weight.dims()[0];
+            + self.pi_head.weight.dims()[0]
+            // four projections, and the scores and context over the 51 objects
+            + self.attention.len() * (4 * self.station.dims()[0].pow(2) + 2 * 51 * self.station.dims()[0]);
         51 * per_obj + N_GLOBAL * self.station.dims()[0] + self.value.macs()
     }
 }
@@ -564,8 +591,13 @@ mod tests {
     use rand::SeedableRng;
 
     fn objectwise() -> ActorCritic {
+        objectwise_with(0)
+    }
+
+    fn objectwise_with(attention_blocks: usize) -> ActorCritic {
         let cfg = PolicyConfig {
             kind: PolicyKind::Objectwise,
+            attention_blocks,
             ..Default::default()
         };
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
@@ -584,15 +616,20 @@ mod tests {
 
     #[test]
     fn objectwise_is_permutation_equivariant_and_size_free() {
+        for blocks in [0, 2] {
+            objectwise_equivariant_and_size_free(&objectwise_with(blocks));
+        }
+    }
+
+    fn objectwise_equivariant_and_size_free(m: &ActorCritic) {
         use crate::env::{AdrEnv, EnvConfig};
-        let m = objectwise();
         let mut env = AdrEnv::new(EnvConfig::default(), 3).unwrap();
         let a = crate::planner::valid_actions(env.action_masks())
             .next()
             .unwrap();
         env.step(a);
         let obs = env.observation();
-        let (l0, v0) = run(&m, obs.clone());
+        let (l0, v0) = run(m, obs.clone());
         // permute the 50 debris rows (the station row stays last)
         let perm: Vec<usize> = (0..50).map(|i| (i * 7 + 3) % 50).collect();
         let mut p = obs.clone();
@@ -600,11 +637,16 @@ mod tests {
             p[14 + 12 * new..14 + 12 * (new + 1)]
                 .copy_from_slice(&obs[14 + 12 * old..14 + 12 * (old + 1)]);
         }
-        let (l1, v1) = run(&m, p);
+        let (l1, v1) = run(m, p);
         for (new, &old) in perm.iter().enumerate() {
-            assert!((l1[new] - l0[old]).abs() < 1e-6);
+            assert!(
+                (l1[new] - l0[old]).abs() < 1e-5,
+                "{} vs {}",
+                l1[new],
+                l0[old]
+            );
         }
-        assert!((l1[50] - l0[50]).abs() < 1e-6);
+        assert!((l1[50] - l0[50]).abs() < 1e-5);
         assert!((v1 - v0).abs() < 1e-5, "{v1} vs {v0}");
         // the same network runs on 20 and 100 debris
         for n in [20usize, 100] {
@@ -616,10 +658,31 @@ mod tests {
                 1,
             )
             .unwrap();
-            let (l, v) = run(&m, env.observation());
+            let (l, v) = run(m, env.observation());
             assert_eq!(l.len(), n + 1);
             assert!(v.is_finite() && l.iter().all(|x| x.is_finite()));
             assert!(m.check_debris(n).is_ok());
+        }
+    }
+
+    /// Without attention an object's logit reads its own row and the global features only;
+    /// with it, changing another debris' row moves it too.
+    #[test]
+    fn attention_lets_an_objects_logit_depend_on_the_other_objects() {
+        use crate::env::{AdrEnv, EnvConfig};
+        let obs = AdrEnv::new(EnvConfig::default(), 3).unwrap().observation();
+        let mut other = obs.clone();
+        for x in &mut other[14 + 12 * 7..14 + 12 * 8] {
+            *x += 0.5; // debris 7's row
+        }
+        for (blocks, moves) in [(0, false), (1, true)] {
+            let m = objectwise_with(blocks);
+            let (l0, _) = run(&m, obs.clone());
+            let (l1, _) = run(&m, other.clone());
+            let moved = (0..50)
+                .filter(|&d| d != 7)
+                .any(|d| (l0[d] - l1[d]).abs() > 1e-6);
+            assert_eq!(moved, moves, "{blocks} attention blocks");
         }
     }
 
