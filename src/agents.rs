@@ -55,7 +55,7 @@ pub const PLANNERS: [(&str, &str); 14] = [
     ),
     (
         "beam",
-        "beam search over partial plans; width=16, top_k=0 (all), dedup=true, base=greedy-ratio|greedy-dv|greedy-time, policy=CHECKPOINT (network completions instead of base), polish=0 (local search on the best plan: changed plans replayed), kick=3 (most actions a ruin-and-recreate kick removes)",
+        "beam search over partial plans; width=16, top_k=0 (all), dedup=true, base=greedy-ratio|greedy-dv|greedy-time, policy=CHECKPOINT (network completions instead of base), polish=0 (local search on the best plan: changed plans replayed), kick=3 (most actions a ruin-and-recreate kick removes), near=0 (that search tries only the near debris cheapest to reach; 0: all), reuse=true (a child following its parent's completion takes the rest of it)",
     ),
     (
         "policy-rollout",
@@ -473,6 +473,7 @@ impl Registry {
                 let width = p.count("width", d.width, 1)?;
                 let top_k = p.count("top_k", d.top_k, 0)?;
                 let dedup = p.flag("dedup", d.dedup)?;
+                let reuse = p.flag("reuse", d.reuse)?;
                 let score = p.choice(
                     "base",
                     &[
@@ -494,6 +495,7 @@ impl Registry {
                     polish,
                     kick,
                     near,
+                    reuse,
                 };
                 with_net(
                     FnFactory::new(p.finish()?, move || Box::new(Beam::new(cfg.clone()))),

@@ -500,7 +500,7 @@ impl TrainConfig {
             }
             let h = self.policy.object_hidden[0];
             let heads = self.policy.attention_heads;
-            if heads == 0 || h % heads != 0 {
+            if heads == 0 || !h.is_multiple_of(heads) {
                 return Err(Error::config(
                     "policy.attention_heads",
                     format!("must be >= 1 and divide object_hidden[0] = {h} (got {heads})"),

@@ -590,10 +590,6 @@ mod tests {
     use super::*;
     use rand::SeedableRng;
 
-    fn objectwise() -> ActorCritic {
-        objectwise_with(0)
-    }
-
     fn objectwise_with(attention_blocks: usize) -> ActorCritic {
         let cfg = PolicyConfig {
             kind: PolicyKind::Objectwise,

@@ -13,7 +13,14 @@
 //!
 //! Every completion is a complete plan: the best one seen anywhere in the
 //! search (the base policy's completion of the root included) is the result, so
-//! the beam never ends below its base policy. The environment is deterministic,
+//! the beam never ends below its base policy.
+//!
+//! The base policy is a function of the state, so the child that takes the first action of
+//! its parent's completion has the rest of that completion as its own: it is not completed
+//! again (with `reuse`, the default), which saves one completion per kept partial plan
+//! whose base choice is among its candidates. With the greedy base the search is the same
+//! to the bit either way (tested); with a network it is the same up to the batch a row's
+//! forward pass ran in. The environment is deterministic,
 //! so the planner searches once, at the episode's first decision, and then
 //! replays that plan; it searches again only if the episode leaves the plan
 //! (which a deterministic environment never does).
@@ -48,6 +55,9 @@ pub struct BeamConfig {
     /// See `polish`: insertions and replacements try the `near` unvisited debris cheapest to
     /// reach ([`LocalConfig::near`]; 0: all).
     pub near: usize,
+    /// Give the child that follows its parent's completion the rest of that completion
+    /// instead of completing it again (module docs); off only to measure what it saves.
+    pub reuse: bool,
 }
 
 impl Default for BeamConfig {
@@ -60,6 +70,7 @@ impl Default for BeamConfig {
             polish: 0,
             kick: LocalConfig::default().kick,
             near: LocalConfig::default().near,
+            reuse: true,
         }
     }
 }
@@ -68,6 +79,8 @@ pub(super) struct Node {
     env: AdrEnv,
     actions: Vec<usize>,
     reward: f64,
+    /// The base policy's completion from `env`, once known.
+    tail: Option<Vec<usize>>,
 }
 
 /// Statistics of the last search.
@@ -77,6 +90,8 @@ pub struct BeamStats {
     pub levels: usize,
     /// Children completed by the base policy.
     pub completions: usize,
+    /// Children that took the rest of their parent's completion instead.
+    pub reused: usize,
     /// Children dropped as dominated duplicates.
     pub dropped: usize,
     /// The local search on the best plan (`polish`).
@@ -120,21 +135,38 @@ impl Beam {
             env: root.clone(),
             actions: Vec::new(),
             reward: 0.0,
+            tail: Some(best.actions.clone()),
         }];
+        let (n, visit, refuel) = (
+            root.n_debris(),
+            root.config().reward_visit,
+            root.config().reward_refuel,
+        );
+        // the sum `complete` would return for these actions, added in the same order
+        let tail_return = |tail: &[usize]| {
+            tail.iter()
+                .fold(0.0, |r, &a| r + if a < n { visit } else { refuel })
+        };
         while !beam.is_empty() {
             self.last.levels += 1;
             let mut children: Vec<Node> = Vec::new();
             for node in &beam {
+                let follows = node
+                    .tail
+                    .as_ref()
+                    .filter(|t| self.cfg.reuse && !t.is_empty());
                 for a in candidates(&node.env, self.cfg.top_k) {
                     let mut env = node.env.clone();
                     let s = env.step(a);
                     let mut actions = Vec::with_capacity(node.actions.len() + 1);
                     actions.extend_from_slice(&node.actions);
                     actions.push(a);
+                    let tail = follows.filter(|t| t[0] == a).map(|t| t[1..].to_vec());
                     children.push(Node {
                         env,
                         actions,
                         reward: node.reward + s.reward,
+                        tail,
                     });
                 }
             }
@@ -143,16 +175,31 @@ impl Beam {
                 children = drop_dominated(children);
                 self.last.dropped += before - children.len();
             }
-            let mut envs: Vec<AdrEnv> = children.iter().map(|c| c.env.clone()).collect();
-            let mut tails = vec![Vec::new(); children.len()];
+            let todo: Vec<usize> = (0..children.len())
+                .filter(|&i| children[i].tail.is_none())
+                .collect();
+            let mut envs: Vec<AdrEnv> = todo.iter().map(|&i| children[i].env.clone()).collect();
+            let mut tails = vec![Vec::new(); todo.len()];
             let rets = self.base.complete(&mut envs, Some(&mut tails));
-            self.last.completions += children.len();
+            self.last.completions += todo.len();
+            self.last.reused += children.len() - todo.len();
+            let mut rets = rets.into_iter();
+            for (&i, tail) in todo.iter().zip(tails) {
+                children[i].tail = Some(tail);
+            }
             let mut scored: Vec<(f64, f64, usize)> = Vec::with_capacity(children.len());
+            let mut next_done = todo.iter().peekable();
             for (i, c) in children.iter().enumerate() {
-                let total = c.reward + rets[i];
+                let tail = c.tail.as_deref().expect("every child completed");
+                let ret = if next_done.next_if(|&&j| j == i).is_some() {
+                    rets.next().expect("one return per completion")
+                } else {
+                    tail_return(tail)
+                };
+                let total = c.reward + ret;
                 if total > best.reward + 1e-9 {
                     let mut actions = c.actions.clone();
-                    actions.extend_from_slice(&tails[i]);
+                    actions.extend_from_slice(tail);
                     best = Plan {
                         actions,
                         reward: total,
@@ -260,6 +307,7 @@ pub(super) mod tests_support {
             env,
             actions,
             reward,
+            tail: None,
         }
     }
 

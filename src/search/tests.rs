@@ -270,6 +270,41 @@ fn beam_of_width_one_is_the_greedy_completion_chain() {
     }
 }
 
+/// A child that follows its parent's completion takes the rest of it (`reuse`): with the
+/// greedy base, the same search to the bit, with fewer completions; with a stand-in network,
+/// the same plan (its forward pass does not depend on the batch).
+#[test]
+fn beam_reuses_the_parents_completion_and_finds_the_same_plans() {
+    for (i, sc) in SCENARIOS.into_iter().enumerate() {
+        for seed in 0..2 {
+            let env = env_of(sc, 30, seed + 10 * i as u64);
+            let bases = [BaseSpec::Greedy(Score::Ratio), BaseSpec::Net(net())];
+            for base in bases {
+                let run = |reuse: bool, top_k: usize| {
+                    let mut beam = Beam::new(BeamConfig {
+                        width: 4,
+                        top_k,
+                        base: base.clone(),
+                        reuse,
+                        ..Default::default()
+                    });
+                    let plan = beam.search(&env);
+                    (plan, beam.last)
+                };
+                for top_k in [0, 4] {
+                    let (p0, s0) = run(false, top_k);
+                    let (p1, s1) = run(true, top_k);
+                    assert_eq!(p1, p0, "{sc:?} {seed} top_k {top_k}");
+                    assert_eq!(s0.reused, 0);
+                    assert!(s1.reused > 0, "{sc:?} {seed}: nothing reused");
+                    assert_eq!(s1.completions + s1.reused, s0.completions);
+                    assert_eq!(s1.levels, s0.levels);
+                }
+            }
+        }
+    }
+}
+
 #[test]
 fn beam_and_rollout_never_end_below_their_base_policy() {
     for sc in SCENARIOS {
