@@ -477,6 +477,16 @@ pub struct Physics {
 }
 
 impl Physics {
+    /// The reward of valid action `a` on a field of `n_debris` debris: a visit's, or a
+    /// refuel's (the station, `a == n_debris`).
+    pub fn action_reward(&self, a: usize, n_debris: usize) -> f64 {
+        if a < n_debris {
+            self.reward_visit
+        } else {
+            self.reward_refuel
+        }
+    }
+
     /// Number of phasing candidates per target and mode: 2 + 2·(number of offsets).
     pub fn n_candidates(&self) -> usize {
         2 + self.offsets_km.len()

@@ -143,18 +143,17 @@ impl Progress {
     fn advance(&mut self, a: usize, tr: &Transfer, phys: &Physics, mission: &Mission) -> f64 {
         self.dv_rem -= tr.dv_km_s;
         self.t += tr.dt_s;
-        let reward = if a < self.visited.len() {
+        if a < self.visited.len() {
             self.visited[a] = true;
             self.n_visited += 1;
             self.since_refuel += 1;
-            phys.reward_visit
         } else {
             self.t += phys.refuel_dwell_s;
             self.dv_rem = mission.dv_max_km_s;
             self.since_refuel = 0;
             self.n_refuel += 1;
-            phys.reward_refuel
-        };
+        }
+        let reward = phys.action_reward(a, self.visited.len());
         self.at = a;
         self.steps += 1;
         reward
@@ -491,6 +490,11 @@ impl AdrEnv {
         let mut v = vec![0.0; obs_size(self.cfg.n_debris)];
         self.write_observation(&mut v);
         v
+    }
+
+    /// The reward valid action `a` earns (its step's reward; the same in every state).
+    pub fn action_reward(&self, a: usize) -> f64 {
+        self.tables.phys.action_reward(a, self.n_debris())
     }
 
     /// The configuration.

@@ -375,7 +375,8 @@ impl ObjectwiseActorCritic {
     }
 
     fn macs(&self) -> usize {
-        let per_obj = (N_ROW + 1) * self.station.dims()[0]
+        let h1 = self.station.dims()[0];
+        let per_obj = (N_ROW + 1) * h1
             + self
                 .trunk
                 .iter()
@@ -383,8 +384,8 @@ impl ObjectwiseActorCritic {
                 .sum::<usize>()
             + self.pi_head.weight.dims()[0]
             // four projections, and the scores and context over the 51 objects
-            + self.attention.len() * (4 * self.station.dims()[0].pow(2) + 2 * 51 * self.station.dims()[0]);
-        51 * per_obj + N_GLOBAL * self.station.dims()[0] + self.value.macs()
+            + self.attention.len() * (4 * h1 * h1 + 2 * 51 * h1);
+        51 * per_obj + N_GLOBAL * h1 + self.value.macs()
     }
 }
 
@@ -636,13 +637,13 @@ mod tests {
         let (l1, v1) = run(m, p);
         for (new, &old) in perm.iter().enumerate() {
             assert!(
-                (l1[new] - l0[old]).abs() < 1e-5,
+                (l1[new] - l0[old]).abs() < 1e-6,
                 "{} vs {}",
                 l1[new],
                 l0[old]
             );
         }
-        assert!((l1[50] - l0[50]).abs() < 1e-5);
+        assert!((l1[50] - l0[50]).abs() < 1e-6);
         assert!((v1 - v0).abs() < 1e-5, "{v1} vs {v0}");
         // the same network runs on 20 and 100 debris
         for n in [20usize, 100] {

@@ -80,7 +80,7 @@ pub(super) struct Node {
     actions: Vec<usize>,
     reward: f64,
     /// The base policy's completion from `env`, once known.
-    tail: Option<Vec<usize>>,
+    completion: Option<Plan>,
 }
 
 /// Statistics of the last search.
@@ -135,38 +135,37 @@ impl Beam {
             env: root.clone(),
             actions: Vec::new(),
             reward: 0.0,
-            tail: Some(best.actions.clone()),
+            completion: Some(best.clone()),
         }];
-        let (n, visit, refuel) = (
-            root.n_debris(),
-            root.config().reward_visit,
-            root.config().reward_refuel,
-        );
-        // the sum `complete` would return for these actions, added in the same order
-        let tail_return = |tail: &[usize]| {
-            tail.iter()
-                .fold(0.0, |r, &a| r + if a < n { visit } else { refuel })
-        };
         while !beam.is_empty() {
             self.last.levels += 1;
             let mut children: Vec<Node> = Vec::new();
             for node in &beam {
                 let follows = node
-                    .tail
+                    .completion
                     .as_ref()
-                    .filter(|t| self.cfg.reuse && !t.is_empty());
+                    .filter(|c| self.cfg.reuse && !c.actions.is_empty());
                 for a in candidates(&node.env, self.cfg.top_k) {
                     let mut env = node.env.clone();
                     let s = env.step(a);
                     let mut actions = Vec::with_capacity(node.actions.len() + 1);
                     actions.extend_from_slice(&node.actions);
                     actions.push(a);
-                    let tail = follows.filter(|t| t[0] == a).map(|t| t[1..].to_vec());
+                    // the rest of the parent's completion, its return summed as `complete`
+                    // sums it
+                    let completion = follows.filter(|c| c.actions[0] == a).map(|c| {
+                        let rest = c.actions[1..].to_vec();
+                        let reward = rest.iter().fold(0.0, |r, &b| r + root.action_reward(b));
+                        Plan {
+                            actions: rest,
+                            reward,
+                        }
+                    });
                     children.push(Node {
                         env,
                         actions,
                         reward: node.reward + s.reward,
-                        tail,
+                        completion,
                     });
                 }
             }
@@ -176,30 +175,23 @@ impl Beam {
                 self.last.dropped += before - children.len();
             }
             let todo: Vec<usize> = (0..children.len())
-                .filter(|&i| children[i].tail.is_none())
+                .filter(|&i| children[i].completion.is_none())
                 .collect();
             let mut envs: Vec<AdrEnv> = todo.iter().map(|&i| children[i].env.clone()).collect();
             let mut tails = vec![Vec::new(); todo.len()];
             let rets = self.base.complete(&mut envs, Some(&mut tails));
             self.last.completions += todo.len();
             self.last.reused += children.len() - todo.len();
-            let mut rets = rets.into_iter();
-            for (&i, tail) in todo.iter().zip(tails) {
-                children[i].tail = Some(tail);
+            for ((&i, actions), reward) in todo.iter().zip(tails).zip(rets) {
+                children[i].completion = Some(Plan { actions, reward });
             }
             let mut scored: Vec<(f64, f64, usize)> = Vec::with_capacity(children.len());
-            let mut next_done = todo.iter().peekable();
             for (i, c) in children.iter().enumerate() {
-                let tail = c.tail.as_deref().expect("every child completed");
-                let ret = if next_done.next_if(|&&j| j == i).is_some() {
-                    rets.next().expect("one return per completion")
-                } else {
-                    tail_return(tail)
-                };
-                let total = c.reward + ret;
+                let done = c.completion.as_ref().expect("every child completed");
+                let total = c.reward + done.reward;
                 if total > best.reward + 1e-9 {
                     let mut actions = c.actions.clone();
-                    actions.extend_from_slice(tail);
+                    actions.extend_from_slice(&done.actions);
                     best = Plan {
                         actions,
                         reward: total,
@@ -307,7 +299,7 @@ pub(super) mod tests_support {
             env,
             actions,
             reward,
-            tail: None,
+            completion: None,
         }
     }
 
