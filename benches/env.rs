@@ -1,6 +1,7 @@
 //! Environment and planner benchmarks (criterion): one step including mask and
 //! observation, reset, vectorized stepping with random valid actions, and
-//! seconds per case of the heuristic planners, MCTS and the search planners (single thread).
+//! seconds per case of the heuristic planners, MCTS and the search planners (single thread),
+//! and the shipped networks' forward pass on the host against burn's.
 
 use std::hint::black_box;
 use std::time::Duration;
@@ -141,5 +142,41 @@ fn mcts_decision(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, env_step, planners, mcts_decision);
+/// One forward pass of the shipped networks on nominal observations, batch 1 (acting) and 16
+/// (PUCT's leaf batch): the host inference that planners use against burn's forward.
+fn network_forward(c: &mut Criterion) {
+    let cfg = EnvConfig::default();
+    let mut e = AdrEnv::new(cfg.clone(), 0).unwrap();
+    let mut obs = Vec::new();
+    for seed in 0..16u64 {
+        e.reset_with(&DebrisField::from_seed(1000 + seed, &cfg), cfg.mission());
+        obs.extend(e.observation());
+    }
+    let device = adr::ppo::default_device();
+    let mut g = c.benchmark_group("network forward");
+    for name in ["nominal", "objectwise-randomized", "objectwise-attention"] {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("checkpoints")
+            .join(name);
+        let (model, _) = adr::ppo::checkpoint::load_model(&dir, &device).expect("checkpoint");
+        let mut host = adr::ppo::host::HostNet::new(&model);
+        for batch in [1usize, 16] {
+            let x = &obs[..batch * e.obs_size()];
+            g.throughput(Throughput::Elements(batch as u64));
+            g.bench_function(format!("{name}, batch {batch}, host"), |b| {
+                let (mut l, mut v) = (Vec::new(), Vec::new());
+                b.iter(|| {
+                    host.forward(black_box(x), batch, &mut l, &mut v);
+                    black_box(l[0])
+                })
+            });
+            g.bench_function(format!("{name}, batch {batch}, burn"), |b| {
+                b.iter(|| black_box(model.forward_host(black_box(x), batch, &device)))
+            });
+        }
+    }
+    g.finish();
+}
+
+criterion_group!(benches, env_step, planners, mcts_decision, network_forward);
 criterion_main!(benches);

@@ -88,6 +88,13 @@ pub trait PolicyNet: Send {
     /// Evaluate `batch` observations laid out row-major in `obs` (`batch × obs_size`): `logits`
     /// is cleared and filled with `batch × n_actions` values, `values` with `batch` value estimates.
     fn evaluate(&mut self, obs: &[f32], batch: usize, logits: &mut Vec<f32>, values: &mut Vec<f32>);
+
+    /// The logits of [`evaluate`](Self::evaluate) alone, for callers that never read the
+    /// values (acting, completions); a network may skip its value head.
+    fn logits(&mut self, obs: &[f32], batch: usize, logits: &mut Vec<f32>) {
+        let mut values = Vec::new();
+        self.evaluate(obs, batch, logits, &mut values);
+    }
 }
 
 /// Hands out [`PolicyNet`] instances (one per planner, so threads never share one); shared across

@@ -2,13 +2,12 @@
 
 use std::path::Path;
 
-use burn::tensor::Device;
-
 use crate::env::{AdrEnv, EnvConfig};
 use crate::error::Result;
 use crate::planner::{Planner, PlannerFactory, PolicyNet};
 use crate::ppo::checkpoint;
 use crate::ppo::dist::argmax_row;
+use crate::ppo::host::HostNet;
 use crate::ppo::model::ActorCritic;
 
 /// Acts with the most probable valid action of a network.
@@ -17,17 +16,15 @@ pub struct PpoPlanner {
     net: NetEval,
     obs: Vec<f32>,
     logits: Vec<f32>,
-    values: Vec<f32>,
 }
 
 impl PpoPlanner {
-    /// A planner over `model` (non-autodiff) on `device`.
-    pub fn new(model: ActorCritic, device: Device) -> Self {
+    /// A planner over `model` (non-autodiff; its weights are copied to the host).
+    pub fn new(model: &ActorCritic) -> Self {
         PpoPlanner {
-            net: NetEval { model, device },
+            net: NetEval::new(model),
             obs: Vec::new(),
             logits: Vec::new(),
-            values: Vec::new(),
         }
     }
 
@@ -35,8 +32,7 @@ impl PpoPlanner {
     pub fn logits(&mut self, env: &AdrEnv) -> Vec<f32> {
         self.obs.resize(env.obs_size(), 0.0);
         env.write_observation(&mut self.obs);
-        self.net
-            .evaluate(&self.obs, 1, &mut self.logits, &mut self.values);
+        self.net.logits(&self.obs, 1, &mut self.logits);
         self.logits.clone()
     }
 }
@@ -65,7 +61,7 @@ fn check_fits(model: &ActorCritic, name: &str, cfg: &EnvConfig) -> Result<()> {
 pub struct CheckpointFactory {
     label: String,
     model: ActorCritic,
-    device: Device,
+    net: NetEval,
 }
 
 impl PlannerFactory for CheckpointFactory {
@@ -73,7 +69,11 @@ impl PlannerFactory for CheckpointFactory {
         self.label.clone()
     }
     fn build(&self) -> Box<dyn Planner> {
-        Box::new(PpoPlanner::new(self.model.clone(), self.device.clone()))
+        Box::new(PpoPlanner {
+            net: self.net.clone(),
+            obs: Vec::new(),
+            logits: Vec::new(),
+        })
     }
     fn check(&self, cfg: &EnvConfig) -> Result<()> {
         check_fits(&self.model, &self.label, cfg)
@@ -92,16 +92,25 @@ pub fn checkpoint_planner(path: &Path, label: Option<String>) -> Result<Box<dyn 
     let label = label.unwrap_or_else(|| checkpoint_name(&dir));
     Ok(Box::new(CheckpointFactory {
         label,
+        net: NetEval::new(&model),
         model,
-        device,
     }))
 }
 
-/// A network as search uses it: batched forward passes on the host.
-#[derive(Debug)]
+/// A network as search uses it: batched forward passes on the host ([`HostNet`], whatever
+/// device the checkpoint was loaded on).
+#[derive(Debug, Clone)]
 pub struct NetEval {
-    model: ActorCritic,
-    device: Device,
+    host: HostNet,
+}
+
+impl NetEval {
+    /// The network of `model`, its weights copied to the host.
+    pub fn new(model: &ActorCritic) -> Self {
+        NetEval {
+            host: HostNet::new(model),
+        }
+    }
 }
 
 impl PolicyNet for NetEval {
@@ -112,7 +121,11 @@ impl PolicyNet for NetEval {
         logits: &mut Vec<f32>,
         values: &mut Vec<f32>,
     ) {
-        (*logits, *values) = self.model.forward_host(obs, batch, &self.device);
+        self.host.forward(obs, batch, logits, values);
+    }
+
+    fn logits(&mut self, obs: &[f32], batch: usize, logits: &mut Vec<f32>) {
+        self.host.forward_logits(obs, batch, logits);
     }
 }
 
@@ -120,7 +133,7 @@ impl PolicyNet for NetEval {
 pub struct CheckpointNet {
     name: String,
     model: ActorCritic,
-    device: Device,
+    net: NetEval,
 }
 
 impl crate::planner::NetSource for CheckpointNet {
@@ -128,10 +141,7 @@ impl crate::planner::NetSource for CheckpointNet {
         self.name.clone()
     }
     fn instance(&self) -> Box<dyn crate::planner::PolicyNet> {
-        Box::new(NetEval {
-            model: self.model.clone(),
-            device: self.device.clone(),
-        })
+        Box::new(self.net.clone())
     }
     fn check(&self, cfg: &EnvConfig) -> Result<()> {
         check_fits(&self.model, &self.name, cfg)
@@ -164,7 +174,7 @@ pub fn checkpoint_net(path: &Path) -> Result<std::sync::Arc<dyn crate::planner::
     let (model, _meta) = checkpoint::load_model(&dir, &device)?;
     Ok(std::sync::Arc::new(CheckpointNet {
         name: checkpoint_name(&dir),
+        net: NetEval::new(&model),
         model,
-        device,
     }))
 }

@@ -22,6 +22,7 @@ pub mod config;
 pub mod dist;
 pub mod distill;
 pub mod gae;
+pub mod host;
 pub mod metrics;
 pub mod model;
 pub mod rollout;

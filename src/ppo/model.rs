@@ -21,8 +21,8 @@ use crate::ppo::config::{Activation, PolicyConfig, PolicyKind, RowOrder};
 /// A feed-forward stack of linear layers with an activation between them (none after the last).
 #[derive(Module, Debug)]
 pub struct Mlp {
-    layers: Vec<Linear>,
-    relu: bool,
+    pub(crate) layers: Vec<Linear>,
+    pub(crate) relu: bool,
 }
 
 fn standard_normal<R: Rng + ?Sized>(rng: &mut R) -> f64 {
@@ -138,7 +138,7 @@ pub struct MlpActorCritic {
     obs_size: usize,
     n_actions: usize,
     /// Read the debris rows cheapest first ([`RowOrder::Cost`]).
-    sort_rows: bool,
+    pub(crate) sort_rows: bool,
 }
 
 impl MlpActorCritic {
@@ -206,13 +206,13 @@ fn sort_debris_rows(obs: Tensor<2>) -> (Tensor<2>, Tensor<2, Int>) {
 }
 
 /// Row `d` (debris `d`, or the station after the last debris) of one observation.
-fn object_row(obs: &[f32], d: usize) -> &[f32] {
+pub(crate) fn object_row(obs: &[f32], d: usize) -> &[f32] {
     &obs[N_GLOBAL + d * N_ROW..N_GLOBAL + (d + 1) * N_ROW]
 }
 
 /// The cost order of one observation's `k` debris rows, as [`sort_debris_rows`] computes it
 /// (the same f32 key), on the host; ties in index order.
-fn cost_order(obs: &[f32], k: usize) -> Vec<usize> {
+pub(crate) fn cost_order(obs: &[f32], k: usize) -> Vec<usize> {
     let key = |d: usize| {
         let r = object_row(obs, d);
         r[4] + r[5] + (r[2] + r[3]) * 1e-3 + (-r[1] + 1.0) * 10.0
@@ -238,9 +238,9 @@ fn unsort_debris_logits(logits: Tensor<2>, order: Tensor<2, Int>) -> Tensor<2> {
 }
 
 /// Global and chaser features at the start of every observation.
-const N_GLOBAL: usize = crate::env::N_GLOBAL + crate::env::N_CHASER;
+pub(crate) const N_GLOBAL: usize = crate::env::N_GLOBAL + crate::env::N_CHASER;
 /// Features per object row.
-const N_ROW: usize = crate::env::N_PER_OBJECT;
+pub(crate) const N_ROW: usize = crate::env::N_PER_OBJECT;
 /// Input of the shared object network: the row, the global features and a station flag.
 const OBJ_IN: usize = N_ROW + N_GLOBAL + 1;
 
@@ -263,14 +263,14 @@ const OBJ_IN: usize = N_ROW + N_GLOBAL + 1;
 /// reads one row at a time cannot see.
 #[derive(Module, Debug)]
 pub struct ObjectwiseActorCritic {
-    row_in: Linear,
-    glob_in: Linear,
-    station: Param<Tensor<1>>,
-    attention: Vec<MultiHeadAttention>,
-    trunk: Vec<Linear>,
-    pi_head: Linear,
-    value: Mlp,
-    relu: bool,
+    pub(crate) row_in: Linear,
+    pub(crate) glob_in: Linear,
+    pub(crate) station: Param<Tensor<1>>,
+    pub(crate) attention: Vec<MultiHeadAttention>,
+    pub(crate) trunk: Vec<Linear>,
+    pub(crate) pi_head: Linear,
+    pub(crate) value: Mlp,
+    pub(crate) relu: bool,
 }
 
 impl ObjectwiseActorCritic {

@@ -84,10 +84,19 @@ impl NetBatch {
 
     /// Evaluate the observations of `envs` in one forward pass; results in `logits` / `values`.
     pub fn evaluate<'a>(&mut self, envs: impl ExactSizeIterator<Item = &'a AdrEnv>) {
+        self.pass(envs, true);
+    }
+
+    /// [`evaluate`](Self::evaluate) without the values (`values` is left empty).
+    pub fn evaluate_logits<'a>(&mut self, envs: impl ExactSizeIterator<Item = &'a AdrEnv>) {
+        self.pass(envs, false);
+    }
+
+    fn pass<'a>(&mut self, envs: impl ExactSizeIterator<Item = &'a AdrEnv>, with_values: bool) {
         let b = envs.len();
+        self.values.clear();
         if b == 0 {
             self.logits.clear();
-            self.values.clear();
             return;
         }
         let mut os = 0;
@@ -98,8 +107,13 @@ impl NetBatch {
             }
             e.write_observation(&mut self.obs[r * os..(r + 1) * os]);
         }
-        self.net
-            .evaluate(&self.obs[..b * os], b, &mut self.logits, &mut self.values);
+        let obs = &self.obs[..b * os];
+        if with_values {
+            self.net
+                .evaluate(obs, b, &mut self.logits, &mut self.values);
+        } else {
+            self.net.logits(obs, b, &mut self.logits);
+        }
         self.passes += 1;
     }
 }
@@ -140,7 +154,7 @@ impl Base {
             Base::Net(nb) => {
                 let mut active: Vec<usize> = (0..envs.len()).filter(|&i| alive(&envs[i])).collect();
                 while !active.is_empty() {
-                    nb.evaluate(active.iter().map(|&i| &envs[i]));
+                    nb.evaluate_logits(active.iter().map(|&i| &envs[i]));
                     let na = nb.logits.len() / active.len();
                     for (r, &i) in active.iter().enumerate() {
                         let e = &mut envs[i];

@@ -134,8 +134,8 @@ fn checkpoints_round_trip_bitwise_and_bad_ones_are_errors() {
     assert_eq!(meta.obs_size, 14 + 12 * 11);
     assert_eq!(params(&m), params(&s.model.valid()));
     let mut env = AdrEnv::new(cfg.env.clone(), 4).unwrap();
-    let mut p1 = PpoPlanner::new(m, device.clone());
-    let mut p2 = PpoPlanner::new(s.model.valid(), device.clone());
+    let mut p1 = PpoPlanner::new(&m);
+    let mut p2 = PpoPlanner::new(&s.model.valid());
     assert_eq!(p1.logits(&env), p2.logits(&env));
     let out = run_episode(&mut env, &mut p1, None);
     assert!(!out.invalid_action);
