@@ -307,7 +307,11 @@ impl ObjectwiseActorCritic {
         ));
         let attention = (0..cfg.attention_blocks)
             .map(|_| {
-                let mut m = MultiHeadAttentionConfig::new(h1, cfg.attention_heads).init(device);
+                // no dropout: burn's default (0.1) would draw from an unseeded generator in
+                // every autodiff forward, so no training run would repeat
+                let mut m = MultiHeadAttentionConfig::new(h1, cfg.attention_heads)
+                    .with_dropout(0.0)
+                    .init(device);
                 // our own seeded orthogonal weights, as every other layer (burn's initialiser
                 // draws from its own generator)
                 for l in [&mut m.query, &mut m.key, &mut m.value, &mut m.output] {
@@ -664,6 +668,32 @@ mod tests {
 
     /// Without attention an object's logit reads its own row and the global features only;
     /// with it, changing another debris' row moves it too.
+    #[test]
+    fn training_forwards_repeat_exactly_with_attention() {
+        // burn's attention applies dropout to its weights on autodiff devices unless told not
+        // to, from a generator no seed of ours reaches: two forwards would differ
+        let cfg = PolicyConfig {
+            kind: PolicyKind::Objectwise,
+            attention_blocks: 1,
+            ..Default::default()
+        };
+        let d = crate::ppo::default_device().autodiff();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let m = ActorCritic::new(&cfg, 50, &mut rng, &d).unwrap();
+        let obs: Vec<f32> = (0..crate::env::obs_size(50))
+            .map(|i| (i % 7) as f32 * 0.3 - 0.5)
+            .collect();
+        let run = || {
+            let x = Tensor::<2>::from_data(TensorData::new(obs.clone(), [1, obs.len()]), &d);
+            let (l, v) = m.forward(x);
+            (
+                l.into_data().try_to_vec::<f32>().unwrap(),
+                v.into_data().try_to_vec::<f32>().unwrap(),
+            )
+        };
+        assert_eq!(run(), run());
+    }
+
     #[test]
     fn attention_lets_an_objects_logit_depend_on_the_other_objects() {
         use crate::env::{AdrEnv, EnvConfig};
