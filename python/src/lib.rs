@@ -660,10 +660,12 @@ struct PyPolicy {
 }
 
 impl PyPolicy {
+    /// Logits and (`with_values`) values of a batch; `act` skips the values.
     fn forward(
         &self,
         py: Python<'_>,
         obs: &PyReadonlyArray2<'_, f32>,
+        with_values: bool,
     ) -> PyResult<(Vec<f32>, Vec<f32>, usize)> {
         let shape = obs.shape();
         if shape[1] != self.obs_size {
@@ -682,7 +684,14 @@ impl PyPolicy {
         let x: Vec<f32> = obs.as_array().iter().copied().collect();
         let (mut logits, mut values) = (Vec::new(), Vec::new());
         if batch > 0 {
-            py.detach(|| lock(&self.net).evaluate(&x, batch, &mut logits, &mut values));
+            py.detach(|| {
+                let mut net = lock(&self.net);
+                if with_values {
+                    net.evaluate(&x, batch, &mut logits, &mut values);
+                } else {
+                    net.logits(&x, batch, &mut logits);
+                }
+            });
         }
         Ok((logits, values, batch))
     }
@@ -720,7 +729,7 @@ impl PyPolicy {
         py: Python<'py>,
         obs: PyReadonlyArray2<'py, f32>,
     ) -> PyResult<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<f32>>)> {
-        let (logits, values, batch) = self.forward(py, &obs)?;
+        let (logits, values, batch) = self.forward(py, &obs, true)?;
         let l = numpy::PyArray1::from_vec(py, logits)
             .reshape([batch, self.n_actions])
             .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
@@ -746,7 +755,7 @@ impl PyPolicy {
                 ),
             ));
         }
-        let (logits, _, _) = self.forward(py, &obs)?;
+        let (logits, _, _) = self.forward(py, &obs, false)?;
         let m = masks.as_array();
         let acts: Vec<i64> = logits
             .chunks(self.n_actions.max(1))
