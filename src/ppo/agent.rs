@@ -21,8 +21,13 @@ pub struct PpoPlanner {
 impl PpoPlanner {
     /// A planner over `model` (non-autodiff; its weights are copied to the host).
     pub fn new(model: &ActorCritic) -> Self {
+        Self::from_net(NetEval::new(model))
+    }
+
+    /// A planner over a network already on the host.
+    fn from_net(net: NetEval) -> Self {
         PpoPlanner {
-            net: NetEval::new(model),
+            net,
             obs: Vec::new(),
             logits: Vec::new(),
         }
@@ -69,11 +74,7 @@ impl PlannerFactory for CheckpointFactory {
         self.label.clone()
     }
     fn build(&self) -> Box<dyn Planner> {
-        Box::new(PpoPlanner {
-            net: self.net.clone(),
-            obs: Vec::new(),
-            logits: Vec::new(),
-        })
+        Box::new(PpoPlanner::from_net(self.net.clone()))
     }
     fn check(&self, cfg: &EnvConfig) -> Result<()> {
         check_fits(&self.model, &self.label, cfg)

@@ -17,7 +17,7 @@ use burn::nn::Linear;
 
 use crate::ppo::act::tanh_f32;
 use crate::ppo::model::{
-    ActorCritic, Mlp, N_GLOBAL, N_ROW, ObjectwiseActorCritic, cost_order, object_row,
+    ActorCritic, Mlp, N_GLOBAL, N_ROW, ObjectwiseActorCritic, sort_rows_host, unsort_logits_host,
 };
 
 /// Output columns per register tile of [`matmul_into`] (two AVX2 vectors).
@@ -178,18 +178,15 @@ impl HostMlp {
         }
     }
 
-    /// The stack over `x.len() / d_in` rows into `out`; `tmp` is scratch.
+    /// The stack over `x.len() / d_in` rows into `out` (the activation between layers, none
+    /// after the last); `tmp` is scratch.
     fn forward(&self, x: &[f32], out: &mut Vec<f32>, tmp: &mut Vec<f32>) {
-        let n = self.layers.len();
-        let mut cur = x.to_vec();
-        for (i, l) in self.layers.iter().enumerate() {
-            l.forward(&cur, tmp);
-            if i + 1 < n {
-                self.act.apply(tmp);
-            }
-            std::mem::swap(&mut cur, tmp);
+        self.layers[0].forward(x, out);
+        for l in &self.layers[1..] {
+            self.act.apply(out);
+            l.forward(out, tmp);
+            std::mem::swap(out, tmp);
         }
-        *out = cur;
     }
 }
 
@@ -358,19 +355,10 @@ impl HostNet {
         let os = obs.len() / batch;
         match &self.arch {
             Arch::Mlp { pi, vf, sort_rows } => {
-                let k = (os - N_GLOBAL) / N_ROW - 1;
                 let mut orders = Vec::new();
                 let x: &[f32] = if *sort_rows {
                     self.c.clear();
-                    for row in obs.chunks_exact(os) {
-                        let order = cost_order(row, k);
-                        self.c.extend_from_slice(&row[..N_GLOBAL]);
-                        for &d in &order {
-                            self.c.extend_from_slice(object_row(row, d));
-                        }
-                        self.c.extend_from_slice(object_row(row, k));
-                        orders.push(order);
-                    }
+                    orders = sort_rows_host(obs, os, &mut self.c);
                     &self.c
                 } else {
                     obs
@@ -379,15 +367,7 @@ impl HostNet {
                 if let Some(v) = values {
                     vf.forward(x, v, &mut self.a);
                 }
-                if *sort_rows {
-                    for (l, order) in logits.chunks_exact_mut(k + 1).zip(&orders) {
-                        self.b.clear();
-                        self.b.extend_from_slice(&l[..k]);
-                        for (j, &d) in order.iter().enumerate() {
-                            l[d] = self.b[j];
-                        }
-                    }
-                }
+                unsort_logits_host(logits, &orders);
             }
             Arch::Objectwise(m) => {
                 for x in obs.chunks_exact(os) {

@@ -206,13 +206,13 @@ fn sort_debris_rows(obs: Tensor<2>) -> (Tensor<2>, Tensor<2, Int>) {
 }
 
 /// Row `d` (debris `d`, or the station after the last debris) of one observation.
-pub(crate) fn object_row(obs: &[f32], d: usize) -> &[f32] {
+fn object_row(obs: &[f32], d: usize) -> &[f32] {
     &obs[N_GLOBAL + d * N_ROW..N_GLOBAL + (d + 1) * N_ROW]
 }
 
 /// The cost order of one observation's `k` debris rows, as [`sort_debris_rows`] computes it
 /// (the same f32 key), on the host; ties in index order.
-pub(crate) fn cost_order(obs: &[f32], k: usize) -> Vec<usize> {
+fn cost_order(obs: &[f32], k: usize) -> Vec<usize> {
     let key = |d: usize| {
         let r = object_row(obs, d);
         r[4] + r[5] + (r[2] + r[3]) * 1e-3 + (-r[1] + 1.0) * 10.0
@@ -221,6 +221,38 @@ pub(crate) fn cost_order(obs: &[f32], k: usize) -> Vec<usize> {
     let mut order: Vec<usize> = (0..k).collect();
     order.sort_by(|&a, &b| keys[a].total_cmp(&keys[b]));
     order
+}
+
+/// [`sort_debris_rows`] on the host: each observation of `obs` (rows of `os` floats) with its
+/// debris rows in [`cost_order`], the station row last, appended to `out`; returns the orders.
+pub(crate) fn sort_rows_host(obs: &[f32], os: usize, out: &mut Vec<f32>) -> Vec<Vec<usize>> {
+    let k = (os - N_GLOBAL) / N_ROW - 1;
+    obs.chunks_exact(os)
+        .map(|row| {
+            let order = cost_order(row, k);
+            out.extend_from_slice(&row[..N_GLOBAL]);
+            for &d in &order {
+                out.extend_from_slice(object_row(row, d));
+            }
+            out.extend_from_slice(object_row(row, k)); // the station row stays last
+            order
+        })
+        .collect()
+}
+
+/// [`unsort_debris_logits`] on the host, in place: each row of `logits` (over the rows sorted
+/// by [`sort_rows_host`], the station last) back in the env's action order.
+pub(crate) fn unsort_logits_host(logits: &mut [f32], orders: &[Vec<usize>]) {
+    let Some(k) = orders.first().map(Vec::len) else {
+        return;
+    };
+    let mut got = vec![0f32; k];
+    for (l, order) in logits.chunks_exact_mut(k + 1).zip(orders) {
+        got.copy_from_slice(&l[..k]);
+        for (j, &d) in order.iter().enumerate() {
+            l[d] = got[j];
+        }
+    }
 }
 
 /// Logits over the sorted rows of [`sort_debris_rows`] back in the env's action order.
@@ -463,30 +495,11 @@ impl ActorCritic {
             ActorCritic::Mlp(m) if m.sort_rows => m,
             _ => return read(self.forward(tensor(obs.to_vec()))),
         };
-        let k = (os - N_GLOBAL) / N_ROW - 1;
         let mut sorted = Vec::with_capacity(obs.len());
-        let mut orders = Vec::with_capacity(batch);
-        for row in obs.chunks_exact(os) {
-            let order = cost_order(row, k);
-            sorted.extend_from_slice(&row[..N_GLOBAL]);
-            for &d in &order {
-                sorted.extend_from_slice(object_row(row, d));
-            }
-            sorted.extend_from_slice(object_row(row, k)); // the station row stays last
-            orders.push(order);
-        }
+        let orders = sort_rows_host(obs, os, &mut sorted);
         let x = tensor(sorted);
-        let (l, v) = read((m.pi.forward(x.clone()), m.vf.forward(x).flatten::<1>(0, 1)));
-        let mut logits = l.clone();
-        for ((out, got), order) in logits
-            .chunks_exact_mut(k + 1)
-            .zip(l.chunks_exact(k + 1))
-            .zip(&orders)
-        {
-            for (j, &d) in order.iter().enumerate() {
-                out[d] = got[j];
-            }
-        }
+        let (mut logits, v) = read((m.pi.forward(x.clone()), m.vf.forward(x).flatten::<1>(0, 1)));
+        unsort_logits_host(&mut logits, &orders);
         (logits, v)
     }
 
@@ -666,8 +679,6 @@ mod tests {
         }
     }
 
-    /// Without attention an object's logit reads its own row and the global features only;
-    /// with it, changing another debris' row moves it too.
     #[test]
     fn training_forwards_repeat_exactly_with_attention() {
         // burn's attention applies dropout to its weights on autodiff devices unless told not
@@ -694,6 +705,8 @@ mod tests {
         assert_eq!(run(), run());
     }
 
+    /// Without attention an object's logit reads its own row and the global features only;
+    /// with it, changing another debris' row moves it too.
     #[test]
     fn attention_lets_an_objects_logit_depend_on_the_other_objects() {
         use crate::env::{AdrEnv, EnvConfig};
