@@ -586,6 +586,11 @@ impl AdrEnv {
     /// `i` is not valid where it comes (the episode has ended, or its mask entry is false or
     /// missing). The check every replayed plan goes through before it is trusted.
     pub fn play(&self, actions: &[usize]) -> std::result::Result<f64, usize> {
+        self.play_out(actions).map(|(reward, _)| reward)
+    }
+
+    /// [`play`](Self::play), also returning the env where the actions leave it.
+    pub fn play_out(&self, actions: &[usize]) -> std::result::Result<(f64, AdrEnv), usize> {
         let mut e = self.clone();
         let mut reward = 0.0;
         for (i, &a) in actions.iter().enumerate() {
@@ -594,7 +599,7 @@ impl AdrEnv {
             }
             reward += e.step(a).reward;
         }
-        Ok(reward)
+        Ok((reward, e))
     }
 
     /// Whether the episode has ended.

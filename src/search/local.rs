@@ -385,7 +385,7 @@ impl<'a> Search<'a> {
 
 /// Improve `plan`, a plan from `root`'s state, by local search (module docs). The result is
 /// never worse than `plan`, and it is checked by replaying it through `root` itself: should
-/// that replay ever disagree, `plan` is returned unchanged.
+/// that replay ever disagree, or leave the episode unfinished, `plan` is returned unchanged.
 pub fn improve(root: &AdrEnv, plan: Plan, cfg: &LocalConfig) -> (Plan, LocalStats) {
     let r0 = root.replay();
     let mut cur = Current::new(&r0, &plan.actions);
@@ -434,10 +434,16 @@ pub fn improve(root: &AdrEnv, plan: Plan, cfg: &LocalConfig) -> (Plan, LocalStat
         return (plan, stats);
     }
     // the env itself must agree before the plan is played
-    let Ok(reward) = root.play(&actions) else {
+    let Ok((reward, end)) = root.play_out(&actions) else {
         debug_assert!(false, "a replayed plan is invalid in the env");
         return (plan, stats);
     };
+    // and the plan must end the episode: the MDP has no "stop", so a plan that leaves an
+    // action valid (a trailing refuel dropped because it only costs reward) would be played as
+    // a mission cut short
+    if !end.is_done() {
+        return (plan, stats);
+    }
     if (reward - value.reward).abs() > 1e-9 {
         debug_assert!(false, "a replayed plan's reward differs in the env");
         return (plan, stats);
