@@ -160,8 +160,33 @@ fn play(p: &mut dyn Planner, env: &AdrEnv, seed: u64) -> crate::planner::Episode
     let mut e = env.clone();
     p.begin_episode(seed);
     let out = run_episode(&mut e, p, None);
-    assert!(e.is_done() || out.invalid_action);
+    // an episode ends done, on an invalid action, or (only at reset, where the env does not
+    // terminate, as the reference) with nothing valid to do
+    let stuck = !e.action_masks().iter().any(|&m| m);
+    assert!(e.is_done() || out.invalid_action || stuck);
+    assert!(!stuck || e.is_done() || out.actions.is_empty());
     out
+}
+
+/// A drawn mission whose mask is empty at reset (the DR sampler's 1 km/s and about a day on 7
+/// debris; found by the property test below): every planner plays nothing and says so cleanly.
+#[test]
+fn planners_play_nothing_when_nothing_is_valid_at_reset() {
+    let cfg = EnvConfig {
+        n_debris: 7,
+        randomize: true,
+        ..Default::default()
+    };
+    let env = AdrEnv::new(cfg, 771146943349806056).unwrap();
+    assert!(!env.is_done());
+    assert!(
+        !env.action_masks().iter().any(|&m| m),
+        "the case's mask is empty"
+    );
+    for (name, mut p) in planners() {
+        let out = play(p.as_mut(), &env, 3);
+        assert!(out.actions.is_empty() && !out.invalid_action, "{name}");
+    }
 }
 
 proptest! {
