@@ -3,19 +3,24 @@
 //! (chaser object, target) pair (plane geometry, leg times and costs, the constant part of the
 //! phase equation), computed when the chaser first sits on that object and shared by all
 //! clones through an `Arc`. A step then costs only the phase terms: [`Row::evaluate`] (one
-//! multiply-subtract and one wrap per option). Agrees with the scalar port to rounding and
-//! with the sweep bit for bit (tested).
+//! multiply-subtract and one wrap per option, all options of a target in one vectorised pass
+//! over the row's columns, then the sweep's choice). Agrees with the scalar port to rounding,
+//! with the sweep and with the scalar loops it replaced bit for bit (tested).
 
 use std::sync::{Arc, OnceLock};
 
 use super::config::Physics;
+#[cfg(test)]
+use super::formulas::J_TIE_KM_S;
 use super::formulas::{
-    J_TIE_KM_S, Limits, ObjectStatic, OffsetSoa, OffsetStatic, PairStatics, Phase, TargetTerms,
+    LANES, Limits, ObjectStatic, OffsetSoa, OffsetStatic, PairStatics, Phase, TargetTerms,
     chaser_phasing_radii, fill_radii,
 };
+use super::sweep::pick;
 use super::transfer::{PlaneMode, return_dv_lower_bound};
 use crate::orbit::{self, CircularOrbit, FrameSoa, NodeAngles, TWO_PI};
 
+#[cfg(test)]
 const INV_TWO_PI: f64 = 1.0 / TWO_PI;
 
 /// Static data of one (chaser object, target, candidate) option pair (both modes).
@@ -52,6 +57,8 @@ pub struct PairStatic {
     pub dn: f64,
 }
 
+/// The scalar option formulas (the reference of the vectorised [`option_costs`], in tests).
+#[cfg(test)]
 impl Phase {
     #[inline]
     fn tau(s: &CandStatic, phi: f64) -> f64 {
@@ -77,8 +84,9 @@ impl Phase {
     }
 }
 
-/// The running choice of [`Row::evaluate`]: (J, Δv, Δt, option) of the best feasible option
-/// and of the best option at all.
+/// The running choice of the scalar reference (`Row::evaluate_scalar`): (J, Δv, Δt, option)
+/// of the best feasible option and of the best option at all.
+#[cfg(test)]
 struct Pick {
     best: (f64, f64, f64, u16),
     best_any: (f64, f64, f64, u16),
@@ -86,6 +94,7 @@ struct Pick {
     lim: Limits,
 }
 
+#[cfg(test)]
 impl Pick {
     #[inline]
     fn consider(&mut self, idx: usize, dv: f64, dt: f64) {
@@ -108,6 +117,160 @@ pub struct Row {
     pub pairs: Vec<PairStatic>,
     /// `pairs.len() × C` candidates, target-major.
     pub cands: Vec<CandStatic>,
+    /// The same candidates as structure of arrays for the vectorised choice.
+    cols: RowCols,
+}
+
+/// A row's candidates as columns, target-major, each target's `C` entries padded with invalid
+/// ones to whole AVX2 vectors (`stride` per target). Flags are 0.0 / 1.0 so that the option
+/// loop stays branch-free.
+#[derive(Clone, Debug, Default)]
+struct RowCols {
+    stride: usize,
+    k: Vec<f64>,
+    below: Vec<f64>,
+    inv_rho: Vec<f64>,
+    inv_np: Vec<f64>,
+    leg1: Vec<f64>,
+    valid: Vec<f64>,
+    fixed_t: Vec<f64>,
+    dv_a: Vec<f64>,
+    dv_b: Vec<f64>,
+}
+
+impl RowCols {
+    fn new(cands: &[CandStatic], c_n: usize) -> Self {
+        let stride = c_n.next_multiple_of(LANES);
+        let targets = cands.len() / c_n;
+        let mut c = RowCols {
+            stride,
+            ..Default::default()
+        };
+        for v in [
+            &mut c.k,
+            &mut c.below,
+            &mut c.inv_rho,
+            &mut c.inv_np,
+            &mut c.leg1,
+            &mut c.valid,
+            &mut c.fixed_t,
+            &mut c.dv_a,
+            &mut c.dv_b,
+        ] {
+            v.resize(targets * stride, 0.0);
+        }
+        let flag = |b: bool| if b { 1.0 } else { 0.0 };
+        for (i, s) in cands.iter().enumerate() {
+            let at = i / c_n * stride + i % c_n;
+            c.k[at] = s.k;
+            c.below[at] = flag(s.below);
+            c.inv_rho[at] = s.inv_rho;
+            c.inv_np[at] = s.inv_np;
+            c.leg1[at] = flag(s.leg1);
+            c.valid[at] = flag(s.valid);
+            c.fixed_t[at] = s.fixed_t;
+            c.dv_a[at] = s.dv_a;
+            c.dv_b[at] = s.dv_b;
+        }
+        c
+    }
+}
+
+/// Per-thread output of [`option_costs`]: per slot (mode A's `stride` slots, then mode B's)
+/// J, J where the option fits (else +∞) and the duration.
+#[derive(Default)]
+struct OptionCosts {
+    j: Vec<f64>,
+    jf: Vec<f64>,
+    dt: Vec<f64>,
+}
+
+thread_local! {
+    static COSTS: std::cell::RefCell<OptionCosts> = Default::default();
+}
+
+avx2_or_plain! {
+    /// Every option's J, fitting J and duration for one target (its columns), written to
+    /// `j`, `jf`, `dt` (mode A's slots, then mode B's), and the option the sequential tie rule
+    /// chooses among those that fit (with `any`, among all when none fits: the sweep's `pick`,
+    /// the same choice as the scalar loop, see there); the formulas and their order are
+    /// [`Phase::dt_a`] and [`Phase::dt_b`]'s (the wrap is the sweep's, which gives the same
+    /// values), so the choice is the scalar loop's to the bit (tested). Separate slices, as in
+    /// the sweep, tell the compiler nothing aliases.
+    #[allow(clippy::too_many_arguments)]
+    fn option_costs(
+        ph: &Phase,
+        kappa: f64,
+        lim: &Limits,
+        k: &[f64],
+        below: &[f64],
+        inv_rho: &[f64],
+        inv_np: &[f64],
+        leg1: &[f64],
+        valid: &[f64],
+        fixed_t: &[f64],
+        dv_a: &[f64],
+        dv_b: &[f64],
+        j: &mut [f64],
+        jf: &mut [f64],
+        dt: &mut [f64],
+        any: bool,
+    ) -> Choice {
+        let n = k.len();
+        let (below, inv_rho, inv_np) = (&below[..n], &inv_rho[..n], &inv_np[..n]);
+        let (leg1, valid, fixed_t) = (&leg1[..n], &valid[..n], &fixed_t[..n]);
+        let (dv_a, dv_b) = (&dv_a[..n], &dv_b[..n]);
+        let (ja, jb) = j[..2 * n].split_at_mut(n);
+        let (jfa, jfb) = jf[..2 * n].split_at_mut(n);
+        let (dta, dtb) = dt[..2 * n].split_at_mut(n);
+        for i in 0..n {
+            let bl = below[i] > 0.5;
+            let xa = k[i] - ph.phi_a;
+            let tau_a = super::sweep::wrap(if bl { -xa } else { xa }) * inv_rho[i];
+            let xb = k[i] - ph.phi_b;
+            let tau_b = super::sweep::wrap(if bl { -xb } else { xb }) * inv_rho[i];
+            let m = if leg1[i] > 0.5 { ph.m1 } else { ph.m0 };
+            let ok = valid[i] > 0.5;
+            let d_a = tau_a + fixed_t[i];
+            let d_b = ph.w + tau_b + fixed_t[i];
+            let ok_a = ok & (ph.coplanar | (m * inv_np[i] <= tau_a));
+            let j_a = if ok_a {
+                dv_a[i] + kappa * d_a
+            } else {
+                f64::INFINITY
+            };
+            let j_b = if ok {
+                dv_b[i] + kappa * d_b
+            } else {
+                f64::INFINITY
+            };
+            (ja[i], dta[i]) = (j_a, d_a);
+            (jb[i], dtb[i]) = (j_b, d_b);
+            jfa[i] = if lim.fits(dv_a[i], d_a) { j_a } else { f64::INFINITY };
+            jfb[i] = if lim.fits(dv_b[i], d_b) { j_b } else { f64::INFINITY };
+        }
+        // the choice in the same (vectorised) function
+        let f = pick(&jf[..2 * n]);
+        if f != usize::MAX {
+            Choice::Fits(f)
+        } else if any {
+            match pick(&j[..2 * n]) {
+                usize::MAX => Choice::None,
+                s => Choice::Best(s),
+            }
+        } else {
+            Choice::None
+        }
+    }
+}
+
+/// What [`option_costs`] chose: the slot of the best option that fits; else (when asked) the
+/// slot of the best option at all; else none.
+#[derive(Clone, Copy)]
+enum Choice {
+    Fits(usize),
+    Best(usize),
+    None,
 }
 
 /// The dynamic result for one target: what the planner pays.
@@ -295,6 +458,7 @@ impl FieldTables {
         Row {
             from: a,
             pairs,
+            cols: RowCols::new(&cands, c_n),
             cands,
         }
     }
@@ -303,8 +467,165 @@ impl FieldTables {
 impl Row {
     /// Evaluate the transfer to target `b` from this row's object at time `t_s` with the given
     /// resources; `extra_s` is added to the duration in the time test (refuel dwell).
+    ///
+    /// The options, in index order, each replace the best when its J is lower by more than the
+    /// tie tolerance; every option is computed in one vectorised pass and the rule applied by
+    /// the sweep's `pick` (the same choice, see there).
     #[inline]
     pub fn evaluate(
+        &self,
+        tables: &FieldTables,
+        b: usize,
+        t_s: f64,
+        dv_rem: f64,
+        t_rem: f64,
+        extra_s: f64,
+    ) -> Transfer {
+        let lim = Limits::new(dv_rem, t_rem, extra_s);
+        self.with_costs(tables, b, t_s, &lim, true, |o, s, c| match c {
+            Choice::Fits(slot) => self.slot_transfer(tables, b, s, slot, o.dt[slot], true),
+            Choice::Best(slot) => self.slot_transfer(tables, b, s, slot, o.dt[slot], false),
+            // no valid option at all (the scalar rule's untouched start)
+            Choice::None => Transfer {
+                dv_km_s: 0.0,
+                dt_s: 0.0,
+                feasible: false,
+                option: u16::MAX,
+            },
+        })
+    }
+
+    /// The option [`evaluate`](Self::evaluate) picks when one fits, else `None` (plan
+    /// replays, which need only the option taken).
+    #[inline]
+    pub fn pick_feasible(
+        &self,
+        tables: &FieldTables,
+        b: usize,
+        t_s: f64,
+        dv_rem: f64,
+        t_rem: f64,
+        extra_s: f64,
+    ) -> Option<Transfer> {
+        let lim = Limits::new(dv_rem, t_rem, extra_s);
+        self.with_costs(tables, b, t_s, &lim, false, |o, s, c| match c {
+            Choice::Fits(slot) => Some(self.slot_transfer(tables, b, s, slot, o.dt[slot], true)),
+            _ => None,
+        })
+    }
+
+    /// Whether any option to target `b` fits the resources; the same test as
+    /// [`evaluate`](Self::evaluate)'s `feasible`.
+    #[inline]
+    pub fn feasible(
+        &self,
+        tables: &FieldTables,
+        b: usize,
+        t_s: f64,
+        dv_rem: f64,
+        t_rem: f64,
+        extra_s: f64,
+    ) -> bool {
+        let lim = Limits::new(dv_rem, t_rem, extra_s);
+        self.with_costs(tables, b, t_s, &lim, false, |_, _, c| {
+            matches!(c, Choice::Fits(_))
+        })
+    }
+
+    /// Run [`option_costs`] for target `b` into this thread's buffers and hand them, the slots
+    /// per mode and the choice to `f`.
+    #[inline]
+    fn with_costs<R>(
+        &self,
+        tables: &FieldTables,
+        b: usize,
+        t_s: f64,
+        lim: &Limits,
+        any: bool,
+        f: impl FnOnce(&OptionCosts, usize, Choice) -> R,
+    ) -> R {
+        let ph = self.phase(tables, b, t_s);
+        let c = &self.cols;
+        let s = c.stride;
+        let r = b * s..(b + 1) * s;
+        COSTS.with_borrow_mut(|o| {
+            if o.j.len() < 2 * s {
+                for v in [&mut o.j, &mut o.jf, &mut o.dt] {
+                    v.resize(2 * s, f64::INFINITY);
+                }
+            }
+            let choice = option_costs(
+                &ph,
+                tables.phys.kappa,
+                lim,
+                &c.k[r.clone()],
+                &c.below[r.clone()],
+                &c.inv_rho[r.clone()],
+                &c.inv_np[r.clone()],
+                &c.leg1[r.clone()],
+                &c.valid[r.clone()],
+                &c.fixed_t[r.clone()],
+                &c.dv_a[r.clone()],
+                &c.dv_b[r],
+                &mut o.j,
+                &mut o.jf,
+                &mut o.dt,
+                any,
+            );
+            f(o, s, choice)
+        })
+    }
+
+    /// The transfer of slot `slot` (of `s` per mode) to target `b`.
+    #[inline]
+    fn slot_transfer(
+        &self,
+        tables: &FieldTables,
+        b: usize,
+        s: usize,
+        slot: usize,
+        dt_s: f64,
+        feasible: bool,
+    ) -> Transfer {
+        let c = &self.cols;
+        let (dv, option) = if slot < s {
+            (c.dv_a[b * s + slot], slot)
+        } else {
+            (c.dv_b[b * s + slot - s], tables.n_candidates() + slot - s)
+        };
+        Transfer {
+            dv_km_s: dv,
+            dt_s,
+            feasible,
+            option: option as u16,
+        }
+    }
+
+    /// The time-dependent terms shared by every option to target `b` at time `t_s`.
+    #[inline]
+    fn phase(&self, tables: &FieldTables, b: usize, t_s: f64) -> Phase {
+        let ca = &tables.objects[self.from];
+        let pair = &self.pairs[b];
+        let u_a = ca.orbit.u0_rad + ca.n * t_s;
+        Phase::new(&pair.geom, pair.dn, ca.n, u_a, t_s)
+    }
+
+    /// Phasing radius (km) and mode of option `option` to target `b`.
+    pub fn option_detail(&self, tables: &FieldTables, b: usize, option: u16) -> (f64, PlaneMode) {
+        let c_n = tables.n_candidates();
+        let o = option as usize;
+        let mode = if o >= c_n { PlaneMode::B } else { PlaneMode::A };
+        (self.cands[b * c_n + o % c_n].r_p, mode)
+    }
+}
+
+/// The scalar loops the vectorised choice replaced, kept as its reference in tests.
+#[cfg(test)]
+impl Row {
+    /// Evaluate the transfer to target `b` from this row's object at time `t_s` with the given
+    /// resources; `extra_s` is added to the duration in the time test (refuel dwell).
+    #[inline]
+    pub(crate) fn evaluate_scalar(
         &self,
         tables: &FieldTables,
         b: usize,
@@ -349,12 +670,12 @@ impl Row {
         }
     }
 
-    /// The option [`evaluate`](Self::evaluate) picks when one fits, else `None`: the same
+    /// The option `evaluate_scalar` picks when one fits, else `None`: the same
     /// choice (the fitting options in index order, the same tie rule), without the phase terms
     /// of options whose Δv or fixed time alone does not fit (plan replays, which need only the
     /// option taken).
     #[inline]
-    pub fn pick_feasible(
+    pub(crate) fn pick_feasible_scalar(
         &self,
         tables: &FieldTables,
         b: usize,
@@ -398,9 +719,9 @@ impl Row {
     }
 
     /// Whether any option to target `b` fits the resources; the same test as
-    /// [`evaluate`](Self::evaluate)'s `feasible`, stopping at the first option that fits.
+    /// `evaluate_scalar`'s `feasible`, stopping at the first option that fits.
     #[inline]
-    pub fn feasible(
+    pub(crate) fn feasible_scalar(
         &self,
         tables: &FieldTables,
         b: usize,
@@ -419,21 +740,74 @@ impl Row {
                     || (s.dv_b <= lim.dv_km_s && ph.dt_b(s) <= lim.t_s))
         })
     }
+}
 
-    /// The time-dependent terms shared by every option to target `b` at time `t_s`.
-    #[inline]
-    fn phase(&self, tables: &FieldTables, b: usize, t_s: f64) -> Phase {
-        let ca = &tables.objects[self.from];
-        let pair = &self.pairs[b];
-        let u_a = ca.orbit.u0_rad + ca.n * t_s;
-        Phase::new(&pair.geom, pair.dn, ca.n, u_a, t_s)
-    }
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
 
-    /// Phasing radius (km) and mode of option `option` to target `b`.
-    pub fn option_detail(&self, tables: &FieldTables, b: usize, option: u16) -> (f64, PlaneMode) {
-        let c_n = tables.n_candidates();
-        let o = option as usize;
-        let mode = if o >= c_n { PlaneMode::B } else { PlaneMode::A };
-        (self.cands[b * c_n + o % c_n].r_p, mode)
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::*;
+    use crate::env::EnvConfig;
+    use crate::env::field::DebrisField;
+    use crate::orbit::DAY_S;
+
+    /// The vectorised choice (`evaluate`, `pick_feasible`, `feasible`) against the scalar loops it
+    /// replaced, bit for bit, on random fields, chasers, times and resources: resources from
+    /// ample down to scarce (where the fit test decides) and a few coplanar pairs (a debris on
+    /// the station's plane). Run with `ADR_SIMD=plain` too, as CI does.
+    #[test]
+    fn vectorised_choice_equals_the_scalar_loops_bit_for_bit() {
+        let cfg = EnvConfig::default();
+        let p = Arc::new(cfg.physics());
+        let mut rng = ChaCha8Rng::seed_from_u64(17);
+        let (mut picks, mut infeasible) = (0usize, 0usize);
+        for f in 0..25 {
+            let mut field = DebrisField::sample(&mut rng, &cfg);
+            if f % 5 == 0 {
+                // coplanar with the station: no node, mode A always valid
+                field.debris[0].inc_rad = p.station.inc_rad;
+                field.debris[0].raan_rad = p.station.raan_rad;
+            }
+            let tables = FieldTables::new(p.clone(), &field.debris);
+            let n = tables.n_objects();
+            for _ in 0..8 {
+                let a = rng.random_range(0..n);
+                let t = rng.random_range(0.0..6.0 * DAY_S);
+                let dv = [3.0, 0.5, 0.2, 0.08][rng.random_range(0..4)];
+                let trem = [7.0 * DAY_S, 2.0 * DAY_S, 12.0 * 3600.0][rng.random_range(0..3)];
+                let row = tables.row(a);
+                for b in 0..n {
+                    let extra = if b == n - 1 { p.refuel_dwell_s } else { 0.0 };
+                    let v = row.evaluate(&tables, b, t, dv, trem, extra);
+                    let s = row.evaluate_scalar(&tables, b, t, dv, trem, extra);
+                    let at = format!("field {f}, {a} -> {b}, t {t}, dv {dv}, t_rem {trem}");
+                    assert_eq!(v.option, s.option, "{at}");
+                    assert_eq!(v.feasible, s.feasible, "{at}");
+                    assert_eq!(v.dv_km_s.to_bits(), s.dv_km_s.to_bits(), "{at}");
+                    assert_eq!(v.dt_s.to_bits(), s.dt_s.to_bits(), "{at}");
+                    let pv = row.pick_feasible(&tables, b, t, dv, trem, extra);
+                    let ps = row.pick_feasible_scalar(&tables, b, t, dv, trem, extra);
+                    assert_eq!(pv, ps, "{at}");
+                    assert_eq!(pv.is_some(), v.feasible, "{at}");
+                    let fv = row.feasible(&tables, b, t, dv, trem, extra);
+                    assert_eq!(
+                        fv,
+                        row.feasible_scalar(&tables, b, t, dv, trem, extra),
+                        "{at}"
+                    );
+                    assert_eq!(fv, v.feasible, "{at}");
+                    picks += 1;
+                    infeasible += usize::from(!v.feasible);
+                }
+            }
+        }
+        // both sides of the fit test were exercised
+        assert!(
+            infeasible > picks / 10 && infeasible < picks * 9 / 10,
+            "{infeasible} of {picks}"
+        );
     }
 }

@@ -81,7 +81,7 @@ impl Lanes {
 const FIXED_AT: usize = LANES;
 
 #[inline(always)]
-fn wrap(x: f64) -> f64 {
+pub(super) fn wrap(x: f64) -> f64 {
     // = orbit::wrap_fast(x, 2π, 1/2π): its truncate-and-correct is floor, which vectorises
     // here (AVX2 rounds in one instruction) but is a libm call in baseline x86-64 scalar code
     let q = (x * INV_TWO_PI).floor();
@@ -195,7 +195,7 @@ avx2_or_plain! {
 /// The least of `v` ignoring NaN (+∞ if none), in four independent lanes so that it
 /// vectorises; the minimum does not depend on the order.
 #[inline(always)]
-fn min_of(v: &[f64]) -> f64 {
+pub(super) fn min_of(v: &[f64]) -> f64 {
     let mut m = [f64::INFINITY; 4];
     let mut chunks = v.chunks_exact(4);
     for c in &mut chunks {
@@ -231,7 +231,7 @@ fn count_le(v: &[f64], bar: f64) -> u64 {
 
 /// Index of the option the sequential tie rule chooses among `v` (`usize::MAX` if all are +∞).
 #[inline(always)]
-fn pick(v: &[f64]) -> usize {
+pub(super) fn pick(v: &[f64]) -> usize {
     let m = min_of(v);
     if m == f64::INFINITY {
         return usize::MAX;
