@@ -13,7 +13,8 @@
 //! for a cheaper one and the slack that buys. Transfers depend on the time they start, so every
 //! action after a change is re-evaluated; nothing is assumed about costs.
 //!
-//! The descent takes changes that add reward first, anywhere in the plan, and a change that
+//! The descent takes changes that add reward first, anywhere in the plan (tried from the
+//! plan's end back to its start: a late change replays less and disturbs less), and a change that
 //! only adds slack when there is none (a slack change early in the plan can shift the timing of
 //! everything after it and close an insertion that was open).
 //!
@@ -346,26 +347,48 @@ impl<'a> Search<'a> {
         false
     }
 
-    /// One scan over the positions of `cur`, cyclically from `start`, for the first better
-    /// change; the position where it found one.
+    /// One scan over the positions of `cur` for the first better change; the position where it
+    /// found one. Changes that add reward (`gain`) are tried from the plan's end back to its
+    /// start; the others cyclically from `start` on.
+    ///
+    /// Why the end first: a change late in the plan replays only a short tail, so it costs
+    /// less, and it moves the timing of fewer transfers, so it fails less often. Scanning from
+    /// the start spent most of the budget on early insertions after every accepted change. On
+    /// held-out fields (seeds 5000-5039, nominal / time / fuel, the network-completion beam of
+    /// width 4 with `near = 5`) the end-first order gave 28.55 / 16.02 / 20.57 visits against
+    /// 28.32 / 15.90 / 20.38 at 100 000 replayed plans, and 29.23 / 16.15 / 20.80 against
+    /// 28.85 / 16.00 / 20.62 at 400 000, in about the same time; scanning the slack changes
+    /// from the end too was worse (28.98 / 16.10 / 20.73 at 400 000), and so was resuming the
+    /// gain scan where it last succeeded (29.10 / 16.15 / 20.77).
     fn scan(&mut self, cur: &mut Current<'a>, gain: bool, start: usize) -> Option<usize> {
-        let mut p = start;
-        for _ in 0..=cur.plan.len() {
+        let len = cur.plan.len();
+        let mut p = if gain {
+            len
+        } else if start > len {
+            0
+        } else {
+            start
+        };
+        for _ in 0..=len {
             if self.stats.evals >= self.budget {
                 return None;
-            }
-            if p > cur.plan.len() {
-                p = 0;
             }
             if self.improve_at(cur, p, gain) {
                 return Some(p);
             }
-            p += 1;
+            p = if gain {
+                p.wrapping_sub(1)
+            } else if p >= len {
+                0
+            } else {
+                p + 1
+            };
         }
         None
     }
 
-    /// Descent: changes that add reward first, anywhere in the plan; only when there is none,
+    /// Descent: changes that add reward first, anywhere in the plan (the scan for those starts
+    /// at the plan's end every time); only when there is none,
     /// one change that adds slack (the scan for those goes on from where the last one was
     /// found), and then again. Ends at a plan no single change improves (or when the budget is
     /// spent).
