@@ -12,7 +12,7 @@ ow=checkpoints/objectwise-randomized
 $bin --planners "beam:width=256,top_k=8,beam:policy=$ow,width=32,top_k=4,puct:policy=$ow,sims=4000,c=0.5,batch=16" \
     --scenarios nominal,time,fuel --cases 100 --seed 1000 --out results/best-known-search
 # the study's comparison, the object-wise policies, MCTS with greedy rollouts, and the search
-# planners (about 15 min on 2 cores)
+# planners (about 10 min on 2 cores with this version, 15 before)
 $bin $ck --planners mcts,mcts-greedy,greedy-ratio,rollout --planners-file configs/planners.toml \
     --scenarios nominal,time,fuel --cases 100 --seed 1000 --out results
 # search with the distilled MLP as base policy, prior and value, against the same searches with
@@ -22,7 +22,7 @@ $bin --planners "policy-rollout:top_k=8,policy=$m3,policy-rollout:top_k=8,policy
     --scenarios nominal --cases 100 --seed 1000 --no-plots --out results/distill/search
 # per case, the best plan found by any of them or kept in the committed reference (so the
 # reference only ever improves; drop `--include` to rebuild it from these runs alone), improved
-# by a long local search (2 M replayed plans per case, about 20 min on 2 cores; each plan
+# by a long local search (2 M replayed plans per case, about 5 min on 2 cores, 20 before; each plan
 # replayed and checked), then the tables again with the gap to it
 $bin best-known results results/best-known-search results/distill/search --seed 1000 \
     --include results/best_known.csv --polish 2000000 --out results/best_known.csv
