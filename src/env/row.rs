@@ -16,7 +16,7 @@ use super::formulas::{
     LANES, Limits, ObjectStatic, OffsetSoa, OffsetStatic, PairStatics, Phase, TargetTerms,
     chaser_phasing_radii, fill_radii,
 };
-use super::sweep::pick;
+use super::sweep::{min_of, pick};
 use super::transfer::{PlaneMode, return_dv_lower_bound};
 use crate::orbit::{self, CircularOrbit, FrameSoa, NodeAngles, TWO_PI};
 
@@ -115,64 +115,95 @@ pub struct Row {
     pub from: usize,
     /// One per target object (N debris, then the station).
     pub pairs: Vec<PairStatic>,
-    /// `pairs.len() × C` candidates, target-major.
-    pub cands: Vec<CandStatic>,
-    /// The same candidates as structure of arrays for the vectorised choice.
+    /// The candidates, as columns for the vectorised choice.
     cols: RowCols,
 }
 
-/// A row's candidates as columns, target-major, each target's `C` entries padded with invalid
-/// ones to whole AVX2 vectors (`stride` per target). Flags are 0.0 / 1.0 so that the option
-/// loop stays branch-free.
-#[derive(Clone, Debug, Default)]
+/// A row's candidates as columns in one buffer (column-major: every target's entries of one
+/// column, then the next column), target-major within a column, each target's `C` entries
+/// padded with invalid ones to whole AVX2 vectors (`stride` per target). Flags are 0.0 / 1.0
+/// so that the option loop stays branch-free.
+#[derive(Clone, Debug)]
 struct RowCols {
     stride: usize,
-    k: Vec<f64>,
-    below: Vec<f64>,
-    inv_rho: Vec<f64>,
-    inv_np: Vec<f64>,
-    leg1: Vec<f64>,
-    valid: Vec<f64>,
-    fixed_t: Vec<f64>,
-    dv_a: Vec<f64>,
-    dv_b: Vec<f64>,
+    /// Entries per column: targets × stride.
+    len: usize,
+    data: Vec<f64>,
 }
 
 impl RowCols {
-    fn new(cands: &[CandStatic], c_n: usize) -> Self {
+    const K: usize = 0;
+    const BELOW: usize = 1;
+    const INV_RHO: usize = 2;
+    const INV_NP: usize = 3;
+    const LEG1: usize = 4;
+    const VALID: usize = 5;
+    const FIXED_T: usize = 6;
+    const DV_A: usize = 7;
+    const DV_B: usize = 8;
+    const R_P: usize = 9;
+    const COLUMNS: usize = 10;
+
+    /// Columns for `targets` targets of `c_n` candidates each, all invalid.
+    fn zeroed(targets: usize, c_n: usize) -> Self {
         let stride = c_n.next_multiple_of(LANES);
-        let targets = cands.len() / c_n;
-        let mut c = RowCols {
+        let len = targets * stride;
+        RowCols {
             stride,
-            ..Default::default()
-        };
-        for v in [
-            &mut c.k,
-            &mut c.below,
-            &mut c.inv_rho,
-            &mut c.inv_np,
-            &mut c.leg1,
-            &mut c.valid,
-            &mut c.fixed_t,
-            &mut c.dv_a,
-            &mut c.dv_b,
-        ] {
-            v.resize(targets * stride, 0.0);
+            len,
+            data: vec![0.0; Self::COLUMNS * len],
         }
+    }
+
+    /// Store candidate `i` of target `b`.
+    fn set(&mut self, b: usize, i: usize, s: &CandStatic) {
         let flag = |b: bool| if b { 1.0 } else { 0.0 };
-        for (i, s) in cands.iter().enumerate() {
-            let at = i / c_n * stride + i % c_n;
-            c.k[at] = s.k;
-            c.below[at] = flag(s.below);
-            c.inv_rho[at] = s.inv_rho;
-            c.inv_np[at] = s.inv_np;
-            c.leg1[at] = flag(s.leg1);
-            c.valid[at] = flag(s.valid);
-            c.fixed_t[at] = s.fixed_t;
-            c.dv_a[at] = s.dv_a;
-            c.dv_b[at] = s.dv_b;
+        let at = b * self.stride + i;
+        for (c, v) in [
+            (Self::K, s.k),
+            (Self::BELOW, flag(s.below)),
+            (Self::INV_RHO, s.inv_rho),
+            (Self::INV_NP, s.inv_np),
+            (Self::LEG1, flag(s.leg1)),
+            (Self::VALID, flag(s.valid)),
+            (Self::FIXED_T, s.fixed_t),
+            (Self::DV_A, s.dv_a),
+            (Self::DV_B, s.dv_b),
+            (Self::R_P, s.r_p),
+        ] {
+            self.data[c * self.len + at] = v;
         }
-        c
+    }
+
+    /// Column `c` of target `b` (`stride` entries).
+    #[inline]
+    fn col(&self, c: usize, b: usize) -> &[f64] {
+        let at = c * self.len + b * self.stride;
+        &self.data[at..at + self.stride]
+    }
+
+    /// Candidate `i` of target `b` as stored (the scalar reference of the tests reads this).
+    #[cfg(test)]
+    fn cand(&self, b: usize, i: usize) -> CandStatic {
+        let v = |c: usize| self.col(c, b)[i];
+        CandStatic {
+            r_p: v(Self::R_P),
+            valid: v(Self::VALID) > 0.5,
+            leg1: v(Self::LEG1) > 0.5,
+            below: v(Self::BELOW) > 0.5,
+            k: v(Self::K),
+            inv_rho: v(Self::INV_RHO),
+            inv_np: v(Self::INV_NP),
+            fixed_t: v(Self::FIXED_T),
+            dv_a: v(Self::DV_A),
+            dv_b: v(Self::DV_B),
+        }
+    }
+
+    /// The `C` candidates of target `b` (tests).
+    #[cfg(test)]
+    fn cands(&self, b: usize, c_n: usize) -> Vec<CandStatic> {
+        (0..c_n).map(|i| self.cand(b, i)).collect()
     }
 }
 
@@ -214,7 +245,7 @@ avx2_or_plain! {
         j: &mut [f64],
         jf: &mut [f64],
         dt: &mut [f64],
-        any: bool,
+        ask: Ask,
     ) -> Choice {
         let n = k.len();
         let (below, inv_rho, inv_np) = (&below[..n], &inv_rho[..n], &inv_np[..n]);
@@ -250,10 +281,17 @@ avx2_or_plain! {
             jfb[i] = if lim.fits(dv_b[i], d_b) { j_b } else { f64::INFINITY };
         }
         // the choice in the same (vectorised) function
+        if ask == Ask::Exists {
+            return if min_of(&jf[..2 * n]) < f64::INFINITY {
+                Choice::Exists
+            } else {
+                Choice::None
+            };
+        }
         let f = pick(&jf[..2 * n]);
         if f != usize::MAX {
             Choice::Fits(f)
-        } else if any {
+        } else if ask == Ask::FitsOrBest {
             match pick(&j[..2 * n]) {
                 usize::MAX => Choice::None,
                 s => Choice::Best(s),
@@ -264,12 +302,24 @@ avx2_or_plain! {
     }
 }
 
+/// What [`option_costs`] is asked for.
+#[derive(Clone, Copy, PartialEq)]
+enum Ask {
+    /// Whether some option fits.
+    Exists,
+    /// The best option that fits.
+    Fits,
+    /// The best option that fits, else the best option at all.
+    FitsOrBest,
+}
+
 /// What [`option_costs`] chose: the slot of the best option that fits; else (when asked) the
-/// slot of the best option at all; else none.
+/// slot of the best option at all; some option fits (asked only that); none.
 #[derive(Clone, Copy)]
 enum Choice {
     Fits(usize),
     Best(usize),
+    Exists,
     None,
 }
 
@@ -419,29 +469,34 @@ impl FieldTables {
         let n_off = p.offsets_km.len();
         let stride = OffsetSoa::stride(n_off);
         let mut pairs = Vec::with_capacity(self.objects.len());
-        let mut cands = Vec::with_capacity(self.objects.len() * c_n);
+        let mut cols = RowCols::zeroed(self.objects.len(), c_n);
         let chaser = PairStatics::chaser(p.mu, ca);
         for (b, tb) in self.objects.iter().enumerate() {
             let geom = NodeAngles::between(&ca.frame, &tb.frame);
             let ps = chaser.to(tb, &geom);
+            let mut i = 0;
             let mut push = |o: &OffsetStatic| {
+                i += 1;
                 if !o.valid {
-                    cands.push(CandStatic::default());
                     return;
                 }
                 let c = ps.candidate(o.r_p, o.sqrt_2rp, o.v_p, o.t2, o.dvh2, o.k_part);
-                cands.push(CandStatic {
-                    r_p: o.r_p,
-                    valid: true,
-                    leg1: c.leg1,
-                    below: o.below,
-                    k: c.k,
-                    inv_rho: o.inv_rho,
-                    inv_np: o.inv_np,
-                    fixed_t: c.fixed_t,
-                    dv_a: c.dv_a,
-                    dv_b: c.dv_b,
-                });
+                cols.set(
+                    b,
+                    i - 1,
+                    &CandStatic {
+                        r_p: o.r_p,
+                        valid: true,
+                        leg1: c.leg1,
+                        below: o.below,
+                        k: c.k,
+                        inv_rho: o.inv_rho,
+                        inv_np: o.inv_np,
+                        fixed_t: c.fixed_t,
+                        dv_a: c.dv_a,
+                        dv_b: c.dv_b,
+                    },
+                );
             };
             let tt = TargetTerms::new(p, tb);
             for rp in chaser_phasing_radii(p, ra, tb.orbit.r_km) {
@@ -458,8 +513,7 @@ impl FieldTables {
         Row {
             from: a,
             pairs,
-            cols: RowCols::new(&cands, c_n),
-            cands,
+            cols,
         }
     }
 }
@@ -482,11 +536,11 @@ impl Row {
         extra_s: f64,
     ) -> Transfer {
         let lim = Limits::new(dv_rem, t_rem, extra_s);
-        self.with_costs(tables, b, t_s, &lim, true, |o, s, c| match c {
+        self.with_costs(tables, b, t_s, &lim, Ask::FitsOrBest, |o, s, c| match c {
             Choice::Fits(slot) => self.slot_transfer(tables, b, s, slot, o.dt[slot], true),
             Choice::Best(slot) => self.slot_transfer(tables, b, s, slot, o.dt[slot], false),
-            // no valid option at all (the scalar rule's untouched start)
-            Choice::None => Transfer {
+            // no valid option at all (the scalar rule's untouched start); `Exists` is not asked
+            Choice::None | Choice::Exists => Transfer {
                 dv_km_s: 0.0,
                 dt_s: 0.0,
                 feasible: false,
@@ -508,7 +562,7 @@ impl Row {
         extra_s: f64,
     ) -> Option<Transfer> {
         let lim = Limits::new(dv_rem, t_rem, extra_s);
-        self.with_costs(tables, b, t_s, &lim, false, |o, s, c| match c {
+        self.with_costs(tables, b, t_s, &lim, Ask::Fits, |o, s, c| match c {
             Choice::Fits(slot) => Some(self.slot_transfer(tables, b, s, slot, o.dt[slot], true)),
             _ => None,
         })
@@ -527,8 +581,8 @@ impl Row {
         extra_s: f64,
     ) -> bool {
         let lim = Limits::new(dv_rem, t_rem, extra_s);
-        self.with_costs(tables, b, t_s, &lim, false, |_, _, c| {
-            matches!(c, Choice::Fits(_))
+        self.with_costs(tables, b, t_s, &lim, Ask::Exists, |_, _, c| {
+            matches!(c, Choice::Exists)
         })
     }
 
@@ -541,13 +595,12 @@ impl Row {
         b: usize,
         t_s: f64,
         lim: &Limits,
-        any: bool,
+        ask: Ask,
         f: impl FnOnce(&OptionCosts, usize, Choice) -> R,
     ) -> R {
         let ph = self.phase(tables, b, t_s);
         let c = &self.cols;
         let s = c.stride;
-        let r = b * s..(b + 1) * s;
         COSTS.with_borrow_mut(|o| {
             if o.j.len() < 2 * s {
                 for v in [&mut o.j, &mut o.jf, &mut o.dt] {
@@ -558,19 +611,19 @@ impl Row {
                 &ph,
                 tables.phys.kappa,
                 lim,
-                &c.k[r.clone()],
-                &c.below[r.clone()],
-                &c.inv_rho[r.clone()],
-                &c.inv_np[r.clone()],
-                &c.leg1[r.clone()],
-                &c.valid[r.clone()],
-                &c.fixed_t[r.clone()],
-                &c.dv_a[r.clone()],
-                &c.dv_b[r],
+                c.col(RowCols::K, b),
+                c.col(RowCols::BELOW, b),
+                c.col(RowCols::INV_RHO, b),
+                c.col(RowCols::INV_NP, b),
+                c.col(RowCols::LEG1, b),
+                c.col(RowCols::VALID, b),
+                c.col(RowCols::FIXED_T, b),
+                c.col(RowCols::DV_A, b),
+                c.col(RowCols::DV_B, b),
                 &mut o.j,
                 &mut o.jf,
                 &mut o.dt,
-                any,
+                ask,
             );
             f(o, s, choice)
         })
@@ -589,9 +642,12 @@ impl Row {
     ) -> Transfer {
         let c = &self.cols;
         let (dv, option) = if slot < s {
-            (c.dv_a[b * s + slot], slot)
+            (c.col(RowCols::DV_A, b)[slot], slot)
         } else {
-            (c.dv_b[b * s + slot - s], tables.n_candidates() + slot - s)
+            (
+                c.col(RowCols::DV_B, b)[slot - s],
+                tables.n_candidates() + slot - s,
+            )
         };
         Transfer {
             dv_km_s: dv,
@@ -615,7 +671,7 @@ impl Row {
         let c_n = tables.n_candidates();
         let o = option as usize;
         let mode = if o >= c_n { PlaneMode::B } else { PlaneMode::A };
-        (self.cands[b * c_n + o % c_n].r_p, mode)
+        (self.cols.col(RowCols::R_P, b)[o % c_n], mode)
     }
 }
 
@@ -637,7 +693,7 @@ impl Row {
         let c_n = tables.n_candidates();
         let ph = self.phase(tables, b, t_s);
         let kappa = tables.phys.kappa;
-        let cands = &self.cands[b * c_n..(b + 1) * c_n];
+        let cands = self.cols.cands(b, c_n);
         let mut pk = Pick {
             best: (f64::INFINITY, 0.0, 0.0, u16::MAX),
             best_any: (f64::INFINITY, 0.0, 0.0, u16::MAX),
@@ -688,7 +744,7 @@ impl Row {
         let lim = Limits::new(dv_rem, t_rem, extra_s);
         let ph = self.phase(tables, b, t_s);
         let kappa = tables.phys.kappa;
-        let cands = &self.cands[b * c_n..(b + 1) * c_n];
+        let cands = self.cols.cands(b, c_n);
         let mut best = (f64::INFINITY, 0.0, 0.0, u16::MAX);
         let mut consider = |idx: usize, dv: f64, dt: f64| {
             let j = dv + kappa * dt;
@@ -733,7 +789,7 @@ impl Row {
         let c_n = tables.n_candidates();
         let lim = Limits::new(dv_rem, t_rem, extra_s);
         let ph = self.phase(tables, b, t_s);
-        self.cands[b * c_n..(b + 1) * c_n].iter().any(|s| {
+        self.cols.cands(b, c_n).iter().any(|s| {
             s.valid
                 && s.fixed_t <= lim.t_s
                 && ((s.dv_a <= lim.dv_km_s && ph.dt_a(s).is_some_and(|dt| dt <= lim.t_s))
