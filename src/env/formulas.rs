@@ -6,9 +6,10 @@
 //! port, which borrows only the tolerances) `← row ← sweep`.
 
 use super::config::Physics;
-use crate::orbit::{self, CircularOrbit, NodeAngles, PlaneFrame};
+use crate::orbit::{self, CircularOrbit, NodeAngles, PlaneFrame, TWO_PI};
 
 const PI: f64 = std::f64::consts::PI;
+const INV_TWO_PI: f64 = 1.0 / TWO_PI;
 /// Δv feasibility tolerance, km/s (spec §6).
 pub const DV_TOL: f64 = 1e-12;
 /// Time feasibility tolerance, s (spec §6).
@@ -419,4 +420,77 @@ impl PairStatics {
             k: k_part + self.k_chaser - self.nt * t1 + a1,
         }
     }
+}
+
+/// The vectorised paths' wrap into [0, 2π) and choice rule, shared by the sweep and the row.
+#[inline(always)]
+pub(crate) fn wrap(x: f64) -> f64 {
+    // = orbit::wrap_fast(x, 2π, 1/2π): its truncate-and-correct is floor, which vectorises
+    // here (AVX2 rounds in one instruction) but is a libm call in baseline x86-64 scalar code
+    let q = (x * INV_TWO_PI).floor();
+    let r = x - TWO_PI * q;
+    if r < 0.0 {
+        r + TWO_PI
+    } else if r >= TWO_PI {
+        r - TWO_PI
+    } else {
+        r
+    }
+}
+
+/// The least of `v` ignoring NaN (+∞ if none), in four independent lanes so that it
+/// vectorises; the minimum does not depend on the order.
+#[inline(always)]
+pub(crate) fn min_of(v: &[f64]) -> f64 {
+    let mut m = [f64::INFINITY; 4];
+    let mut chunks = v.chunks_exact(4);
+    for c in &mut chunks {
+        for k in 0..4 {
+            m[k] = if c[k] < m[k] { c[k] } else { m[k] };
+        }
+    }
+    for (k, &x) in chunks.remainder().iter().enumerate() {
+        m[k] = if x < m[k] { x } else { m[k] };
+    }
+    let a = if m[1] < m[0] { m[1] } else { m[0] };
+    let b = if m[3] < m[2] { m[3] } else { m[2] };
+    if b < a { b } else { a }
+}
+
+/// How many of `v` are at most `bar`, in four lanes (vectorises).
+#[inline(always)]
+pub(crate) fn count_le(v: &[f64], bar: f64) -> u64 {
+    let mut c4 = [0u64; 4];
+    let mut chunks = v.chunks_exact(4);
+    for c in &mut chunks {
+        for k in 0..4 {
+            c4[k] += u64::from(c[k] <= bar);
+        }
+    }
+    let rest: u64 = chunks
+        .remainder()
+        .iter()
+        .map(|&x| u64::from(x <= bar))
+        .sum();
+    c4.iter().sum::<u64>() + rest
+}
+
+/// Index of the option the sequential tie rule chooses among `v` (`usize::MAX` if all are +∞).
+#[inline(always)]
+pub(crate) fn pick(v: &[f64]) -> usize {
+    let m = min_of(v);
+    if m == f64::INFINITY {
+        return usize::MAX;
+    }
+    let bar = m + J_TIE_KM_S;
+    if count_le(v, bar) == 1 {
+        return v.iter().position(|&x| x <= bar).unwrap_or(usize::MAX);
+    }
+    let (mut best, mut at) = (f64::INFINITY, usize::MAX);
+    for (i, &x) in v.iter().enumerate() {
+        if x < best - J_TIE_KM_S {
+            (best, at) = (x, i);
+        }
+    }
+    at
 }

@@ -4,7 +4,7 @@
 //! phase equation), computed when the chaser first sits on that object and shared by all
 //! clones through an `Arc`. A step then costs only the phase terms: [`Row::evaluate`] (one
 //! multiply-subtract and one wrap per option, all options of a target in one vectorised pass
-//! over the row's columns, then the sweep's choice). Agrees with the scalar port to rounding,
+//! over the row's columns, then the sweep's choice rule, `formulas::pick`). Agrees with the scalar port to rounding,
 //! with the sweep and with the scalar loops it replaced bit for bit (tested).
 
 use std::sync::{Arc, OnceLock};
@@ -14,9 +14,8 @@ use super::config::Physics;
 use super::formulas::J_TIE_KM_S;
 use super::formulas::{
     LANES, Limits, ObjectStatic, OffsetSoa, OffsetStatic, PairStatics, Phase, TargetTerms,
-    chaser_phasing_radii, fill_radii,
+    chaser_phasing_radii, fill_radii, min_of, pick, wrap,
 };
-use super::sweep::{min_of, pick};
 use super::transfer::{PlaneMode, return_dv_lower_bound};
 use crate::orbit::{self, CircularOrbit, FrameSoa, NodeAngles, TWO_PI};
 
@@ -222,12 +221,12 @@ thread_local! {
 
 avx2_or_plain! {
     /// Every option's J, fitting J and duration for one target (its columns), written to
-    /// `j`, `jf`, `dt` (mode A's slots, then mode B's), and the option the sequential tie rule
-    /// chooses among those that fit (with `any`, among all when none fits: the sweep's `pick`,
-    /// the same choice as the scalar loop, see there); the formulas and their order are
-    /// [`Phase::dt_a`] and [`Phase::dt_b`]'s (the wrap is the sweep's, which gives the same
-    /// values), so the choice is the scalar loop's to the bit (tested). Separate slices, as in
-    /// the sweep, tell the compiler nothing aliases.
+    /// `j`, `jf`, `dt` (mode A's slots, then mode B's), and what `ask` asks: the option the
+    /// sequential tie rule chooses among those that fit (else among all), or only whether one
+    /// fits (the sweep's rule, [`pick`]: the same choice as the scalar loop, see there); the
+    /// formulas and their order are the scalar `Phase::dt_a` and `dt_b`'s (the wrap is the
+    /// sweep's, [`wrap`], which gives the same values), so the choice is the scalar loop's to
+    /// the bit (tested). Separate slices, as in the sweep, tell the compiler nothing aliases.
     #[allow(clippy::too_many_arguments)]
     fn option_costs(
         ph: &Phase,
@@ -257,9 +256,9 @@ avx2_or_plain! {
         for i in 0..n {
             let bl = below[i] > 0.5;
             let xa = k[i] - ph.phi_a;
-            let tau_a = super::sweep::wrap(if bl { -xa } else { xa }) * inv_rho[i];
+            let tau_a = wrap(if bl { -xa } else { xa }) * inv_rho[i];
             let xb = k[i] - ph.phi_b;
-            let tau_b = super::sweep::wrap(if bl { -xb } else { xb }) * inv_rho[i];
+            let tau_b = wrap(if bl { -xb } else { xb }) * inv_rho[i];
             let m = if leg1[i] > 0.5 { ph.m1 } else { ph.m0 };
             let ok = valid[i] > 0.5;
             let d_a = tau_a + fixed_t[i];
@@ -524,7 +523,7 @@ impl Row {
     ///
     /// The options, in index order, each replace the best when its J is lower by more than the
     /// tie tolerance; every option is computed in one vectorised pass and the rule applied by
-    /// the sweep's `pick` (the same choice, see there).
+    /// the sweep's rule, [`pick`] (the same choice, see there).
     #[inline]
     pub fn evaluate(
         &self,

@@ -13,11 +13,9 @@
 //! Dependencies run one way: this file builds on `formulas.rs` and `row.rs` (for
 //! [`FieldTables`] and [`Transfer`]); neither imports it.
 
-use super::formulas::{CandTerms, J_TIE_KM_S, LANES, Limits, OffsetSoa, PairStatics, Phase};
+use super::formulas::{CandTerms, LANES, Limits, OffsetSoa, PairStatics, Phase, pick, wrap};
 use super::row::{FieldTables, Transfer};
-use crate::orbit::{NodeAngles, TWO_PI};
-
-const INV_TWO_PI: f64 = 1.0 / TWO_PI;
+use crate::orbit::NodeAngles;
 
 /// What every candidate of one (chaser, target) pair shares at one time.
 #[derive(Clone, Copy)]
@@ -79,21 +77,6 @@ impl Lanes {
 /// The slot of a block's first fixed-offset candidate (one vector after the two
 /// chaser-dependent ones).
 const FIXED_AT: usize = LANES;
-
-#[inline(always)]
-pub(super) fn wrap(x: f64) -> f64 {
-    // = orbit::wrap_fast(x, 2π, 1/2π): its truncate-and-correct is floor, which vectorises
-    // here (AVX2 rounds in one instruction) but is a libm call in baseline x86-64 scalar code
-    let q = (x * INV_TWO_PI).floor();
-    let r = x - TWO_PI * q;
-    if r < 0.0 {
-        r + TWO_PI
-    } else if r >= TWO_PI {
-        r - TWO_PI
-    } else {
-        r
-    }
-}
 
 avx2_or_plain! {
     /// The candidates' J, Δv, Δt and validity, written to `out[base..]`; the formulas and their
@@ -190,63 +173,6 @@ avx2_or_plain! {
         }
         (false, pick(&l.j))
     }
-}
-
-/// The least of `v` ignoring NaN (+∞ if none), in four independent lanes so that it
-/// vectorises; the minimum does not depend on the order.
-#[inline(always)]
-pub(super) fn min_of(v: &[f64]) -> f64 {
-    let mut m = [f64::INFINITY; 4];
-    let mut chunks = v.chunks_exact(4);
-    for c in &mut chunks {
-        for k in 0..4 {
-            m[k] = if c[k] < m[k] { c[k] } else { m[k] };
-        }
-    }
-    for (k, &x) in chunks.remainder().iter().enumerate() {
-        m[k] = if x < m[k] { x } else { m[k] };
-    }
-    let a = if m[1] < m[0] { m[1] } else { m[0] };
-    let b = if m[3] < m[2] { m[3] } else { m[2] };
-    if b < a { b } else { a }
-}
-
-/// How many of `v` are at most `bar`, in four lanes (vectorises).
-#[inline(always)]
-fn count_le(v: &[f64], bar: f64) -> u64 {
-    let mut c4 = [0u64; 4];
-    let mut chunks = v.chunks_exact(4);
-    for c in &mut chunks {
-        for k in 0..4 {
-            c4[k] += u64::from(c[k] <= bar);
-        }
-    }
-    let rest: u64 = chunks
-        .remainder()
-        .iter()
-        .map(|&x| u64::from(x <= bar))
-        .sum();
-    c4.iter().sum::<u64>() + rest
-}
-
-/// Index of the option the sequential tie rule chooses among `v` (`usize::MAX` if all are +∞).
-#[inline(always)]
-pub(super) fn pick(v: &[f64]) -> usize {
-    let m = min_of(v);
-    if m == f64::INFINITY {
-        return usize::MAX;
-    }
-    let bar = m + J_TIE_KM_S;
-    if count_le(v, bar) == 1 {
-        return v.iter().position(|&x| x <= bar).unwrap_or(usize::MAX);
-    }
-    let (mut best, mut at) = (f64::INFINITY, usize::MAX);
-    for (i, &x) in v.iter().enumerate() {
-        if x < best - J_TIE_KM_S {
-            (best, at) = (x, i);
-        }
-    }
-    at
 }
 
 /// Scratch buffers of [`FieldTables::sweep`], reusable across calls.
