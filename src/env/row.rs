@@ -4,8 +4,9 @@
 //! phase equation), computed when the chaser first sits on that object and shared by all
 //! clones through an `Arc`. A step then costs only the phase terms: [`Row::evaluate`] (one
 //! multiply-subtract and one wrap per option, all options of a target in one vectorised pass
-//! over the row's columns, then the sweep's choice rule, `formulas::pick`). Agrees with the scalar port to rounding,
-//! with the sweep and with the scalar loops it replaced bit for bit (tested).
+//! over the row's columns, then the sweep's choice rule, `formulas::pick`). Agrees with the
+//! scalar port to rounding, with the sweep and with the scalar loops it replaced bit for bit
+//! (tested).
 
 use std::sync::{Arc, OnceLock};
 
