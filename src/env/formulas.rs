@@ -422,9 +422,87 @@ impl PairStatics {
     }
 }
 
+/// One candidate's statics as the vectorised option loops read them (the row's columns, or the
+/// sweep's candidate terms).
+#[derive(Clone, Copy)]
+pub(crate) struct OptionStatics {
+    /// Constant part of the phase equation.
+    pub k: f64,
+    /// r_p < r_t.
+    pub below: bool,
+    /// 1/ρ, s/rad.
+    pub inv_rho: f64,
+    /// 1/n_p, s/rad.
+    pub inv_np: f64,
+    /// Leg 1 present.
+    pub leg1: bool,
+    /// Radius valid.
+    pub valid: bool,
+    /// t1 + t2 + t_term, s.
+    pub fixed_t: f64,
+    /// Δv of modes A and B, km/s.
+    pub dv_a: f64,
+    pub dv_b: f64,
+}
+
+/// Both modes of one candidate: J (+∞ where the mode is invalid), J where the option fits the
+/// limits (else +∞), and the duration.
+#[derive(Clone, Copy)]
+pub(crate) struct OptionCost {
+    pub j_a: f64,
+    pub jf_a: f64,
+    pub d_a: f64,
+    pub j_b: f64,
+    pub jf_b: f64,
+    pub d_b: f64,
+}
+
+impl Phase {
+    /// Both modes of candidate `s` at this phase, branch-free, for the vectorised loops of the
+    /// sweep and the row (one formula for both, so they agree to the bit): the scalar
+    /// `dt_a` / `dt_b` with the sweep's [`wrap`].
+    #[inline(always)]
+    pub(crate) fn option_cost(&self, s: &OptionStatics, kappa: f64, lim: &Limits) -> OptionCost {
+        let xa = s.k - self.phi_a;
+        let tau_a = wrap(if s.below { -xa } else { xa }) * s.inv_rho;
+        let xb = s.k - self.phi_b;
+        let tau_b = wrap(if s.below { -xb } else { xb }) * s.inv_rho;
+        let m = if s.leg1 { self.m1 } else { self.m0 };
+        let d_a = tau_a + s.fixed_t;
+        let d_b = self.w + tau_b + s.fixed_t;
+        let ok_a = s.valid & (self.coplanar | (m * s.inv_np <= tau_a));
+        let j_a = if ok_a {
+            s.dv_a + kappa * d_a
+        } else {
+            f64::INFINITY
+        };
+        let j_b = if s.valid {
+            s.dv_b + kappa * d_b
+        } else {
+            f64::INFINITY
+        };
+        OptionCost {
+            j_a,
+            jf_a: if lim.fits(s.dv_a, d_a) {
+                j_a
+            } else {
+                f64::INFINITY
+            },
+            d_a,
+            j_b,
+            jf_b: if lim.fits(s.dv_b, d_b) {
+                j_b
+            } else {
+                f64::INFINITY
+            },
+            d_b,
+        }
+    }
+}
+
 /// The vectorised paths' wrap into [0, 2π) and choice rule, shared by the sweep and the row.
 #[inline(always)]
-pub(crate) fn wrap(x: f64) -> f64 {
+fn wrap(x: f64) -> f64 {
     // = orbit::wrap_fast(x, 2π, 1/2π): its truncate-and-correct is floor, which vectorises
     // here (AVX2 rounds in one instruction) but is a libm call in baseline x86-64 scalar code
     let q = (x * INV_TWO_PI).floor();

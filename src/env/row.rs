@@ -14,8 +14,8 @@ use super::config::Physics;
 #[cfg(test)]
 use super::formulas::J_TIE_KM_S;
 use super::formulas::{
-    LANES, Limits, ObjectStatic, OffsetSoa, OffsetStatic, PairStatics, Phase, TargetTerms,
-    chaser_phasing_radii, fill_radii, min_of, pick, wrap,
+    LANES, Limits, ObjectStatic, OffsetSoa, OffsetStatic, OptionStatics, PairStatics, Phase,
+    TargetTerms, chaser_phasing_radii, fill_radii, min_of, pick,
 };
 use super::transfer::{PlaneMode, return_dv_lower_bound};
 use crate::orbit::{self, CircularOrbit, FrameSoa, NodeAngles, TWO_PI};
@@ -225,9 +225,9 @@ avx2_or_plain! {
     /// `j`, `jf`, `dt` (mode A's slots, then mode B's), and what `ask` asks: the option the
     /// sequential tie rule chooses among those that fit (else among all), or only whether one
     /// fits (the sweep's rule, [`pick`]: the same choice as the scalar loop, see there); the
-    /// formulas and their order are the scalar `Phase::dt_a` and `dt_b`'s (the wrap is the
-    /// sweep's, [`wrap`], which gives the same values), so the choice is the scalar loop's to
-    /// the bit (tested). Separate slices, as in the sweep, tell the compiler nothing aliases.
+    /// formulas are the sweep's ([`Phase::option_cost`], the scalar `dt_a` and `dt_b` with a
+    /// wrap that gives the same values), so the choice is the scalar loop's to the bit
+    /// (tested). Separate slices, as in the sweep, tell the compiler nothing aliases.
     #[allow(clippy::too_many_arguments)]
     fn option_costs(
         ph: &Phase,
@@ -255,30 +255,23 @@ avx2_or_plain! {
         let (jfa, jfb) = jf[..2 * n].split_at_mut(n);
         let (dta, dtb) = dt[..2 * n].split_at_mut(n);
         for i in 0..n {
-            let bl = below[i] > 0.5;
-            let xa = k[i] - ph.phi_a;
-            let tau_a = wrap(if bl { -xa } else { xa }) * inv_rho[i];
-            let xb = k[i] - ph.phi_b;
-            let tau_b = wrap(if bl { -xb } else { xb }) * inv_rho[i];
-            let m = if leg1[i] > 0.5 { ph.m1 } else { ph.m0 };
-            let ok = valid[i] > 0.5;
-            let d_a = tau_a + fixed_t[i];
-            let d_b = ph.w + tau_b + fixed_t[i];
-            let ok_a = ok & (ph.coplanar | (m * inv_np[i] <= tau_a));
-            let j_a = if ok_a {
-                dv_a[i] + kappa * d_a
-            } else {
-                f64::INFINITY
-            };
-            let j_b = if ok {
-                dv_b[i] + kappa * d_b
-            } else {
-                f64::INFINITY
-            };
-            (ja[i], dta[i]) = (j_a, d_a);
-            (jb[i], dtb[i]) = (j_b, d_b);
-            jfa[i] = if lim.fits(dv_a[i], d_a) { j_a } else { f64::INFINITY };
-            jfb[i] = if lim.fits(dv_b[i], d_b) { j_b } else { f64::INFINITY };
+            let c = ph.option_cost(
+                &OptionStatics {
+                    k: k[i],
+                    below: below[i] > 0.5,
+                    inv_rho: inv_rho[i],
+                    inv_np: inv_np[i],
+                    leg1: leg1[i] > 0.5,
+                    valid: valid[i] > 0.5,
+                    fixed_t: fixed_t[i],
+                    dv_a: dv_a[i],
+                    dv_b: dv_b[i],
+                },
+                kappa,
+                lim,
+            );
+            (ja[i], dta[i], jfa[i]) = (c.j_a, c.d_a, c.jf_a);
+            (jb[i], dtb[i], jfb[i]) = (c.j_b, c.d_b, c.jf_b);
         }
         // the choice in the same (vectorised) function
         if ask == Ask::Exists {

@@ -13,7 +13,9 @@
 //! Dependencies run one way: this file builds on `formulas.rs` and `row.rs` (for
 //! [`FieldTables`] and [`Transfer`]); neither imports it.
 
-use super::formulas::{CandTerms, LANES, Limits, OffsetSoa, PairStatics, Phase, pick, wrap};
+use super::formulas::{
+    CandTerms, LANES, Limits, OffsetSoa, OptionStatics, PairStatics, Phase, pick,
+};
 use super::row::{FieldTables, Transfer};
 use crate::orbit::NodeAngles;
 
@@ -126,31 +128,23 @@ avx2_or_plain! {
             } = p
                 .stat
                 .candidate(r_p[i], sqrt_2rp[i], v_p[i], t2[i], dvh2[i], k_part[i]);
-            let bl = below[i] > 0.5;
-            let xa = k - ph.phi_a;
-            let tau_a = wrap(if bl { -xa } else { xa }) * inv_rho[i];
-            let xb = k - ph.phi_b;
-            let tau_b = wrap(if bl { -xb } else { xb }) * inv_rho[i];
-            let m = if leg1 { ph.m1 } else { ph.m0 };
-            let ok = valid[i] > 0.5;
-            let d_a = tau_a + fixed_t;
-            let d_b = ph.w + tau_b + fixed_t;
-            let ok_a = ok & (ph.coplanar | (m * inv_np[i] <= tau_a));
-            let j_a = if ok_a {
-                dv_a + p.kappa * d_a
-            } else {
-                f64::INFINITY
-            };
-            let j_b = if ok {
-                dv_b + p.kappa * d_b
-            } else {
-                f64::INFINITY
-            };
-            let fits = |dv: f64, dt: f64| p.lim.fits(dv, dt);
-            (ja[i], dva[i], dta[i]) = (j_a, dv_a, d_a);
-            (jb[i], dvb[i], dtb[i]) = (j_b, dv_b, d_b);
-            jfa[i] = if fits(dv_a, d_a) { j_a } else { f64::INFINITY };
-            jfb[i] = if fits(dv_b, d_b) { j_b } else { f64::INFINITY };
+            let c = ph.option_cost(
+                &OptionStatics {
+                    k,
+                    below: below[i] > 0.5,
+                    inv_rho: inv_rho[i],
+                    inv_np: inv_np[i],
+                    leg1,
+                    valid: valid[i] > 0.5,
+                    fixed_t,
+                    dv_a,
+                    dv_b,
+                },
+                p.kappa,
+                &p.lim,
+            );
+            (ja[i], dva[i], dta[i], jfa[i]) = (c.j_a, dv_a, c.d_a, c.jf_a);
+            (jb[i], dvb[i], dtb[i], jfb[i]) = (c.j_b, dv_b, c.d_b, c.jf_b);
         }
     }
 }
