@@ -55,7 +55,7 @@ pub const PLANNERS: [(&str, &str); 14] = [
     ),
     (
         "beam",
-        "beam search over partial plans; width=16, top_k=0 (all), dedup=true, base=greedy-ratio|greedy-dv|greedy-time, policy=CHECKPOINT (network completions instead of base), polish=0 (local search on the best plan: changed plans replayed), kick=3 (most actions a ruin-and-recreate kick removes), near=0 (that search tries only the near debris cheapest to reach; 0: all), reuse=true (a child following its parent's completion takes the rest of it)",
+        "beam search over partial plans; width=16, top_k=0 (all), dedup=true, base=greedy-ratio|greedy-dv|greedy-time, policy=CHECKPOINT (network completions instead of base), polish=0 (local search on the best plan: changed plans replayed), kick=3 (most actions a ruin-and-recreate kick removes), near=0 (that search tries only the near debris cheapest to reach; 0: all), refuel_pairs=false (it also tries a refuel then a debris near the station as one change), greedy_width=0 (a second beam over greedy-ratio of this width, greedy_top_k=8, whose best plan is a second start of that search, each start with half of polish), reuse=true (a child following its parent's completion takes the rest of it)",
     ),
     (
         "policy-rollout",
@@ -487,6 +487,9 @@ impl Registry {
                 let polish = p.count("polish", d.polish, 0)?;
                 let kick = p.count("kick", d.kick, 0)?;
                 let near = p.count("near", d.near, 0)?;
+                let greedy_width = p.count("greedy_width", d.greedy_width, 0)?;
+                let greedy_top_k = p.count("greedy_top_k", d.greedy_top_k, 0)?;
+                let refuel_pairs = p.flag("refuel_pairs", d.refuel_pairs)?;
                 let cfg = BeamConfig {
                     width,
                     top_k,
@@ -495,6 +498,9 @@ impl Registry {
                     polish,
                     kick,
                     near,
+                    greedy_width,
+                    greedy_top_k,
+                    refuel_pairs,
                     reuse,
                 };
                 with_net(

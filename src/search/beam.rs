@@ -27,9 +27,17 @@
 //!
 //! With `polish`, the best plan then goes through a [`local`](super::local) search
 //! (insertions, replacements, moves, ruin-and-recreate kicks) before it is played.
+//!
+//! With `greedy_width`, a second beam over greedy-ratio completions (that width, `greedy_top_k`)
+//! runs after the first, and its best plan is a second start: the local search runs from each
+//! start with half of `polish` (its own kick seed), and the better result is played (without
+//! `polish`, the better of the two beams' plans). Two different bases end in different local
+//! optima; on held-out fields this pays on nominal missions, where the local search from one
+//! start stalls on a plateau (`configs/planners.toml`).
 
 use std::collections::HashMap;
 
+use crate::baselines::Score;
 use crate::env::AdrEnv;
 use crate::planner::Planner;
 use crate::search::local::{self, LocalConfig, LocalStats};
@@ -55,6 +63,14 @@ pub struct BeamConfig {
     /// See `polish`: insertions and replacements try the `near` unvisited debris cheapest to
     /// reach ([`LocalConfig::near`]; 0: all).
     pub near: usize,
+    /// A second beam with the greedy-ratio base, of this width (0: none), searched after the
+    /// first; its best plan is a second start of the local search (`polish`).
+    pub greedy_width: usize,
+    /// The second beam's `top_k`.
+    pub greedy_top_k: usize,
+    /// See `polish`: the local search also tries a refuel followed by a debris cheap to reach
+    /// from the station as one change ([`LocalConfig::refuel_pairs`]).
+    pub refuel_pairs: bool,
     /// Give the child that follows its parent's completion the rest of that completion
     /// instead of completing it again (module docs); off only to measure what it saves.
     pub reuse: bool,
@@ -66,10 +82,13 @@ impl Default for BeamConfig {
             width: 16,
             top_k: 0,
             dedup: true,
-            base: BaseSpec::Greedy(crate::baselines::Score::Ratio),
+            base: BaseSpec::Greedy(Score::Ratio),
             polish: 0,
             kick: LocalConfig::default().kick,
             near: LocalConfig::default().near,
+            greedy_width: 0,
+            greedy_top_k: 8,
+            refuel_pairs: false,
             reuse: true,
         }
     }
@@ -102,6 +121,7 @@ pub struct BeamStats {
 pub struct Beam {
     cfg: BeamConfig,
     base: Base,
+    greedy: Base,
     cursor: Option<PlanCursor>,
     seed: u64,
     /// Statistics of the last search.
@@ -115,6 +135,7 @@ impl Beam {
         Beam {
             cfg,
             base,
+            greedy: Base::Greedy(Score::Ratio),
             cursor: None,
             seed: 0,
             last: BeamStats::default(),
@@ -124,9 +145,31 @@ impl Beam {
     /// Search from `root` and return the best complete plan found.
     pub fn search(&mut self, root: &AdrEnv) -> Plan {
         self.last = BeamStats::default();
+        let mut starts = vec![self.beam(root, false, self.cfg.width, self.cfg.top_k)];
+        if self.cfg.greedy_width > 0 {
+            let (w, k) = (self.cfg.greedy_width, self.cfg.greedy_top_k);
+            starts.push(self.beam(root, true, w, k));
+        }
+        if self.cfg.polish == 0 {
+            return best_of(&starts).clone();
+        }
+        self.polish(root, starts)
+    }
+
+    /// The beam of `width` and `top_k` over the configured base (`greedy`: over
+    /// greedy-ratio): the best complete plan it saw.
+    fn beam(&mut self, root: &AdrEnv, greedy: bool, width: usize, top_k: usize) -> Plan {
+        let Beam {
+            cfg,
+            base: net_base,
+            greedy: greedy_base,
+            last,
+            ..
+        } = self;
+        let base = if greedy { greedy_base } else { net_base };
         let mut first = [root.clone()];
         let mut tail = [Vec::new()];
-        let r = self.base.complete(&mut first, Some(&mut tail));
+        let r = base.complete(&mut first, Some(&mut tail));
         let mut best = Plan {
             actions: std::mem::take(&mut tail[0]),
             reward: r[0],
@@ -138,14 +181,14 @@ impl Beam {
             completion: Some(best.clone()),
         }];
         while !beam.is_empty() {
-            self.last.levels += 1;
+            last.levels += 1;
             let mut children: Vec<Node> = Vec::new();
             for node in &beam {
                 let follows = node
                     .completion
                     .as_ref()
-                    .filter(|c| self.cfg.reuse && !c.actions.is_empty());
-                for a in candidates(&node.env, self.cfg.top_k) {
+                    .filter(|c| cfg.reuse && !c.actions.is_empty());
+                for a in candidates(&node.env, top_k) {
                     let mut env = node.env.clone();
                     let s = env.step(a);
                     let mut actions = Vec::with_capacity(node.actions.len() + 1);
@@ -169,19 +212,19 @@ impl Beam {
                     });
                 }
             }
-            if self.cfg.dedup {
+            if cfg.dedup {
                 let before = children.len();
                 children = drop_dominated(children);
-                self.last.dropped += before - children.len();
+                last.dropped += before - children.len();
             }
             let todo: Vec<usize> = (0..children.len())
                 .filter(|&i| children[i].completion.is_none())
                 .collect();
             let mut envs: Vec<AdrEnv> = todo.iter().map(|&i| children[i].env.clone()).collect();
             let mut tails = vec![Vec::new(); todo.len()];
-            let rets = self.base.complete(&mut envs, Some(&mut tails));
-            self.last.completions += todo.len();
-            self.last.reused += children.len() - todo.len();
+            let rets = base.complete(&mut envs, Some(&mut tails));
+            last.completions += todo.len();
+            last.reused += children.len() - todo.len();
             for ((&i, actions), reward) in todo.iter().zip(tails).zip(rets) {
                 children[i].completion = Some(Plan { actions, reward });
             }
@@ -206,26 +249,51 @@ impl Beam {
                     .then(b.1.total_cmp(&a.1))
                     .then(a.2.cmp(&b.2))
             });
-            scored.truncate(self.cfg.width);
+            scored.truncate(width);
             let mut keep: Vec<Option<Node>> = children.into_iter().map(Some).collect();
             beam = scored
                 .iter()
                 .map(|&(_, _, i)| keep[i].take().expect("each child kept once"))
                 .collect();
         }
-        if self.cfg.polish > 0 {
-            let cfg = LocalConfig {
-                evals: self.cfg.polish,
-                kick: self.cfg.kick,
-                seed: self.seed,
-                near: self.cfg.near,
-            };
-            let (plan, stats) = local::improve(root, best, &cfg);
-            self.last.polish = stats;
-            best = plan;
-        }
         best
     }
+
+    /// The local search from each of `starts` with an equal share of `polish`; the best result
+    /// (ties: the earlier start).
+    fn polish(&mut self, root: &AdrEnv, starts: Vec<Plan>) -> Plan {
+        let share = self.cfg.polish / starts.len();
+        let from = best_of(&starts).reward;
+        let mut out: Option<Plan> = None;
+        for (i, start) in starts.into_iter().enumerate() {
+            let cfg = LocalConfig {
+                evals: share,
+                kick: self.cfg.kick,
+                seed: self.seed.wrapping_add(i as u64),
+                near: self.cfg.near,
+                refuel_pairs: self.cfg.refuel_pairs,
+            };
+            let (plan, stats) = local::improve(root, start, &cfg);
+            let p = &mut self.last.polish;
+            p.evals += stats.evals;
+            p.accepted += stats.accepted;
+            p.kicks += stats.kicks;
+            if out.as_ref().is_none_or(|o| plan.reward > o.reward + 1e-9) {
+                out = Some(plan);
+            }
+        }
+        let out = out.expect("at least one start");
+        self.last.polish.gain = out.reward - from;
+        out
+    }
+}
+
+/// The plan of most reward among `plans` (ties: the first).
+fn best_of(plans: &[Plan]) -> &Plan {
+    plans
+        .iter()
+        .reduce(|a, b| if b.reward > a.reward + 1e-9 { b } else { a })
+        .expect("at least one plan")
 }
 
 /// Keep, among children with the same object, visited set, refuel count and refuel permission,

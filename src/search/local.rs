@@ -5,7 +5,9 @@
 //! slack left at the end (room for a later insertion). The changes, at every position of the
 //! plan: insert a debris the plan does not visit; replace a debris by one it does not visit;
 //! insert or remove a refuel; swap two neighbours; move one action up to [`RELOCATE_SPAN`]
-//! places earlier or later.
+//! places earlier or later; with [`LocalConfig::refuel_pairs`], insert a refuel followed by one
+//! of the debris cheapest to reach from the station (a refuel alone costs reward, so without
+//! the pair no change the search takes ever adds a refuel).
 //!
 //! A changed plan is replayed from the position of its first change (the states before it are
 //! kept) with [`Replay`], which evaluates only the transfers the plan takes. An action that a
@@ -46,6 +48,9 @@ pub struct LocalConfig {
     /// Insertions and replacements at a position try only the `near` unvisited debris
     /// cheapest to reach from there (greedy-ratio's cost); 0: every unvisited debris.
     pub near: usize,
+    /// Also try, as one change that can add reward, a refuel followed by one of the `near`
+    /// unvisited debris cheapest to reach from the station (with `near > 0`).
+    pub refuel_pairs: bool,
 }
 
 impl Default for LocalConfig {
@@ -55,6 +60,7 @@ impl Default for LocalConfig {
             kick: 3,
             seed: 0,
             near: 0,
+            refuel_pairs: false,
         }
     }
 }
@@ -98,6 +104,9 @@ struct Current<'a> {
     /// `reach[p]`: the debris valid at `states[p]`, cheapest first by greedy-ratio's cost,
     /// once a search with [`LocalConfig::near`] has asked (kept while `states[p]` is).
     reach: Vec<Option<Vec<usize>>>,
+    /// The same from the station after a refuel at `states[p]`, once asked
+    /// ([`LocalConfig::refuel_pairs`]).
+    reach_refuel: Vec<Option<Vec<usize>>>,
 }
 
 impl<'a> Current<'a> {
@@ -109,6 +118,7 @@ impl<'a> Current<'a> {
             gained: vec![0.0],
             debris_after: Vec::new(),
             reach: vec![None],
+            reach_refuel: vec![None],
         };
         c.extend(actions);
         c
@@ -122,6 +132,7 @@ impl<'a> Current<'a> {
                 self.gained.push(self.gained.last().expect("root") + r);
                 self.states.push(s);
                 self.reach.push(None);
+                self.reach_refuel.push(None);
             }
         }
         let n = self.states[0].n_debris();
@@ -138,6 +149,7 @@ impl<'a> Current<'a> {
         self.states.truncate(p + 1);
         self.gained.truncate(p + 1);
         self.reach.truncate(p + 1);
+        self.reach_refuel.truncate(p + 1);
         self.extend(actions);
     }
 
@@ -156,6 +168,7 @@ struct Search<'a> {
     /// The unvisited debris tried at a position.
     cands: Vec<usize>,
     near: usize,
+    refuel_pairs: bool,
     stats: LocalStats,
     budget: usize,
     /// The rewards of a visit and of a refuel.
@@ -263,9 +276,54 @@ impl<'a> Search<'a> {
                     .take(self.near),
             );
         }
-        let found = self.change_at(cur, p, gain, &cands, accept, apply);
+        let mut found = self.change_at(cur, p, gain, &cands, accept, &apply);
+        if !found && gain && self.refuel_pairs && self.near > 0 {
+            found = self.refuel_pair_at(cur, p, &mut cands, apply);
+        }
         self.cands = cands;
         found
+    }
+
+    /// A refuel at `p` followed by one of the `near` unvisited debris cheapest to reach from
+    /// the station then ([`LocalConfig::refuel_pairs`]); whether one was applied.
+    fn refuel_pair_at(
+        &mut self,
+        cur: &mut Current<'a>,
+        p: usize,
+        cands: &mut Vec<usize>,
+        apply: impl Fn(&mut Self, &mut Current<'a>, usize) -> bool,
+    ) -> bool {
+        let n = cur.states[0].n_debris();
+        self.scratch.clone_from(&cur.states[p]);
+        if self.scratch.step(n).is_none() {
+            return false;
+        }
+        let (states, reach) = (&cur.states, &mut cur.reach_refuel);
+        let end = &states[states.len() - 1];
+        let after = &self.scratch;
+        let order = reach[p].get_or_insert_with(|| {
+            let mut c: Vec<(f64, usize)> = (0..n)
+                .filter_map(|d| after.ratio_cost(d).map(|c| (c, d)))
+                .collect();
+            c.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            c.into_iter().map(|(_, d)| d).collect()
+        });
+        cands.clear();
+        cands.extend(
+            order
+                .iter()
+                .copied()
+                .filter(|&d| !end.visited(d))
+                .take(self.near),
+        );
+        for &d in cands.iter() {
+            self.head.clear();
+            self.head.extend([n, d]);
+            if apply(self, cur, p) {
+                return true;
+            }
+        }
+        false
     }
 
     /// [`improve_at`](Self::improve_at)'s changes at `p` with the debris `cands`.
@@ -276,7 +334,7 @@ impl<'a> Search<'a> {
         gain: bool,
         cands: &[usize],
         accept: impl Fn(Value) -> bool,
-        apply: impl Fn(&mut Self, &mut Current<'a>, usize) -> bool,
+        apply: &impl Fn(&mut Self, &mut Current<'a>, usize) -> bool,
     ) -> bool {
         let len = cur.plan.len();
         let n = cur.states[0].n_debris();
@@ -417,6 +475,7 @@ pub fn improve(root: &AdrEnv, plan: Plan, cfg: &LocalConfig) -> (Plan, LocalStat
         head: Vec::new(),
         cands: Vec::new(),
         near: cfg.near,
+        refuel_pairs: cfg.refuel_pairs,
         stats: LocalStats::default(),
         budget: cfg.evals,
         visit: root.config().reward_visit,
@@ -437,6 +496,7 @@ pub fn improve(root: &AdrEnv, plan: Plan, cfg: &LocalConfig) -> (Plan, LocalStat
             gained: cur.gained[..=at].to_vec(),
             debris_after: Vec::new(),
             reach: cur.reach[..=at].to_vec(),
+            reach_refuel: cur.reach_refuel[..=at].to_vec(),
         };
         next.extend(&tail);
         search.descend(&mut next);

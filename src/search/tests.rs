@@ -103,6 +103,20 @@ fn planners() -> Vec<(&'static str, Box<dyn Planner>)> {
             })),
         ),
         (
+            "beam-net-two-starts-refuel-pairs",
+            Box::new(Beam::new(BeamConfig {
+                width: 1,
+                top_k: 3,
+                base: BaseSpec::Net(net()),
+                polish: 300,
+                near: 2,
+                refuel_pairs: true,
+                greedy_width: 2,
+                greedy_top_k: 3,
+                ..Default::default()
+            })),
+        ),
+        (
             "policy-rollout",
             Box::new(PolicyRollout::new(RolloutConfig {
                 top_k: 0,
@@ -676,6 +690,7 @@ fn local_search_puts_back_a_debris_taken_out_of_a_plan() {
             kick: 0,
             seed,
             near: 0,
+            ..Default::default()
         };
         let (plan, _) = improve(&env, start, &cfg);
         assert!(
@@ -707,4 +722,104 @@ fn polished_beam_finds_the_exhaustive_optimum_on_small_fields() {
         }
     }
     assert!(misses.is_empty(), "{misses:#?}");
+}
+
+#[test]
+fn beam_with_a_greedy_second_beam_plays_the_better_of_the_two() {
+    for sc in SCENARIOS {
+        for seed in 0..3 {
+            let env = env_of(sc, 20, seed);
+            let net_beam = BeamConfig {
+                width: 2,
+                top_k: 3,
+                base: BaseSpec::Net(net()),
+                ..Default::default()
+            };
+            let greedy_beam = BeamConfig {
+                width: 3,
+                top_k: 4,
+                ..Default::default()
+            };
+            let a = Beam::new(net_beam.clone()).search(&env).reward;
+            let b = Beam::new(greedy_beam).search(&env).reward;
+            let mut both = Beam::new(BeamConfig {
+                greedy_width: 3,
+                greedy_top_k: 4,
+                ..net_beam
+            });
+            let got = both.search(&env).reward;
+            assert_eq!(got, a.max(b), "{sc:?} {seed}: {got} vs {a} and {b}");
+        }
+    }
+}
+
+#[test]
+fn polish_splits_its_budget_over_two_starts_and_never_ends_below_either() {
+    for sc in SCENARIOS {
+        for seed in 0..3 {
+            let env = env_of(sc, 20, seed);
+            let cfg = BeamConfig {
+                width: 1,
+                top_k: 3,
+                base: BaseSpec::Net(net()),
+                greedy_width: 2,
+                greedy_top_k: 3,
+                ..Default::default()
+            };
+            let unpolished = Beam::new(cfg.clone()).search(&env).reward;
+            let mut beam = Beam::new(BeamConfig {
+                polish: 1001,
+                near: 3,
+                ..cfg
+            });
+            beam.begin_episode(seed);
+            let plan = beam.search(&env);
+            let stats = beam.last.polish;
+            // 500 replayed plans at most per start
+            assert!(stats.evals <= 1000, "{stats:?}");
+            assert!(plan.reward >= unpolished - 1e-9, "{sc:?} {seed}");
+            assert!((stats.gain - (plan.reward - unpolished)).abs() < 1e-9);
+            let r = env.play(&plan.actions).expect("valid in the env");
+            assert!((r - plan.reward).abs() < 1e-9, "{sc:?} {seed}");
+        }
+    }
+}
+
+/// Without refuel pairs the local search can move and drop refuels but never add one (a refuel
+/// alone costs reward, so no single change that inserts one is ever taken); with them it adds
+/// refuels where a refuel and a debris after it pay.
+#[test]
+fn only_refuel_pairs_let_the_local_search_add_refuels() {
+    let n_refuels = |p: &Plan, n: usize| p.actions.iter().filter(|&&a| a == n).count();
+    let mut added = 0;
+    for seed in 0..8 {
+        let env = env_of(Scenario::ReducedFuel, 30, seed);
+        let n = env.n_debris();
+        let cfg = BeamConfig {
+            width: 1,
+            top_k: 3,
+            ..Default::default()
+        };
+        let start = Beam::new(cfg.clone()).search(&env);
+        for refuel_pairs in [false, true] {
+            let mut beam = Beam::new(BeamConfig {
+                polish: 3000,
+                kick: 0,
+                near: 5,
+                refuel_pairs,
+                ..cfg.clone()
+            });
+            beam.begin_episode(seed);
+            let plan = beam.search(&env);
+            assert!(plan.reward >= start.reward - 1e-9, "seed {seed}");
+            let r = env.play(&plan.actions).expect("valid in the env");
+            assert!((r - plan.reward).abs() < 1e-9, "seed {seed}");
+            if refuel_pairs {
+                added += usize::from(n_refuels(&plan, n) > n_refuels(&start, n));
+            } else {
+                assert!(n_refuels(&plan, n) <= n_refuels(&start, n), "seed {seed}");
+            }
+        }
+    }
+    assert!(added > 0, "no refuel pair was ever taken");
 }
