@@ -161,6 +161,26 @@ impl<'a> Current<'a> {
     }
 }
 
+/// The debris valid at `from`, cheapest first by greedy-ratio's cost (ties: lower index).
+fn cheapest_first(from: &Replay<'_>) -> Vec<usize> {
+    let mut c: Vec<(f64, usize)> = (0..from.n_debris())
+        .filter_map(|d| from.ratio_cost(d).map(|c| (c, d)))
+        .collect();
+    c.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    c.into_iter().map(|(_, d)| d).collect()
+}
+
+/// Append to `out` the first `near` debris of `order` that the plan ending at `end` leaves out.
+fn nearest_unvisited(order: &[usize], end: &Replay<'_>, near: usize, out: &mut Vec<usize>) {
+    out.extend(
+        order
+            .iter()
+            .copied()
+            .filter(|&d| !end.visited(d))
+            .take(near),
+    );
+}
+
 /// The search's working buffers and budget.
 struct Search<'a> {
     scratch: Replay<'a>,
@@ -260,21 +280,8 @@ impl<'a> Search<'a> {
         if self.near == 0 {
             cands.extend((0..n).filter(|&d| !end.visited(d)));
         } else {
-            let order = cur.reach[p].get_or_insert_with(|| {
-                let from = &cur.states[p];
-                let mut c: Vec<(f64, usize)> = (0..n)
-                    .filter_map(|d| from.ratio_cost(d).map(|c| (c, d)))
-                    .collect();
-                c.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-                c.into_iter().map(|(_, d)| d).collect()
-            });
-            cands.extend(
-                order
-                    .iter()
-                    .copied()
-                    .filter(|&d| !end.visited(d))
-                    .take(self.near),
-            );
+            let order = cur.reach[p].get_or_insert_with(|| cheapest_first(&cur.states[p]));
+            nearest_unvisited(order, end, self.near, &mut cands);
         }
         let mut found = self.change_at(cur, p, gain, &cands, accept, &apply);
         if !found && gain && self.refuel_pairs && self.near > 0 {
@@ -299,23 +306,9 @@ impl<'a> Search<'a> {
             return false;
         }
         let (states, reach) = (&cur.states, &mut cur.reach_refuel);
-        let end = &states[states.len() - 1];
-        let after = &self.scratch;
-        let order = reach[p].get_or_insert_with(|| {
-            let mut c: Vec<(f64, usize)> = (0..n)
-                .filter_map(|d| after.ratio_cost(d).map(|c| (c, d)))
-                .collect();
-            c.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-            c.into_iter().map(|(_, d)| d).collect()
-        });
+        let order = reach[p].get_or_insert_with(|| cheapest_first(&self.scratch));
         cands.clear();
-        cands.extend(
-            order
-                .iter()
-                .copied()
-                .filter(|&d| !end.visited(d))
-                .take(self.near),
-        );
+        nearest_unvisited(order, &states[states.len() - 1], self.near, cands);
         for &d in cands.iter() {
             self.head.clear();
             self.head.extend([n, d]);
