@@ -139,3 +139,19 @@ def test_a_polished_beam_plan_replays_and_is_never_below_the_beam():
         visits = sum(1 for s in polished if s["action"] < 50)
         assert info["visited_count"] == visits
         assert visits >= sum(1 for s in plain if s["action"] < 50)
+
+
+def test_two_start_beam_with_refuel_pairs_replays_and_is_never_below_either_beam():
+    for seed in (1000, 1001):
+        first = adr.plan(None, "fuel", planner="beam:width=2,top_k=4", seed=seed)
+        greedy_beam = adr.plan(None, "fuel", planner="beam:width=3,top_k=8", seed=seed)
+        both = adr.plan(
+            None,
+            "fuel",
+            planner="beam:width=2,top_k=4,greedy_width=3,polish=6000,near=3,refuel_pairs=true",
+            seed=seed,
+        )
+        info = replay(both, "fuel", seed)
+        assert info["visited_count"] == sum(1 for s in both if s["action"] < 50)
+        reward = lambda p: sum(s["reward"] for s in p)  # noqa: E731
+        assert reward(both) >= max(reward(first), reward(greedy_beam)) - 1e-9
