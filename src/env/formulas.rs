@@ -481,20 +481,14 @@ impl Phase {
         } else {
             f64::INFINITY
         };
+        // J where the option fits the limits, else +∞
+        let fitting = |dv: f64, d: f64, j: f64| if lim.fits(dv, d) { j } else { f64::INFINITY };
         OptionCost {
             j_a,
-            jf_a: if lim.fits(s.dv_a, d_a) {
-                j_a
-            } else {
-                f64::INFINITY
-            },
+            jf_a: fitting(s.dv_a, d_a, j_a),
             d_a,
             j_b,
-            jf_b: if lim.fits(s.dv_b, d_b) {
-                j_b
-            } else {
-                f64::INFINITY
-            },
+            jf_b: fitting(s.dv_b, d_b, j_b),
             d_b,
         }
     }

@@ -121,7 +121,6 @@ pub struct BeamStats {
 pub struct Beam {
     cfg: BeamConfig,
     base: Base,
-    greedy: Base,
     cursor: Option<PlanCursor>,
     seed: u64,
     /// Statistics of the last search.
@@ -135,7 +134,6 @@ impl Beam {
         Beam {
             cfg,
             base,
-            greedy: Base::Greedy(Score::Ratio),
             cursor: None,
             seed: 0,
             last: BeamStats::default(),
@@ -160,13 +158,10 @@ impl Beam {
     /// greedy-ratio): the best complete plan it saw.
     fn beam(&mut self, root: &AdrEnv, greedy: bool, width: usize, top_k: usize) -> Plan {
         let Beam {
-            cfg,
-            base: net_base,
-            greedy: greedy_base,
-            last,
-            ..
+            cfg, base, last, ..
         } = self;
-        let base = if greedy { greedy_base } else { net_base };
+        let mut greedy_base = Base::Greedy(Score::Ratio);
+        let base = if greedy { &mut greedy_base } else { base };
         let mut first = [root.clone()];
         let mut tail = [Vec::new()];
         let r = base.complete(&mut first, Some(&mut tail));
@@ -264,7 +259,7 @@ impl Beam {
     fn polish(&mut self, root: &AdrEnv, starts: Vec<Plan>) -> Plan {
         let share = self.cfg.polish / starts.len();
         let from = best_of(&starts).reward;
-        let mut out: Option<Plan> = None;
+        let mut polished = Vec::with_capacity(starts.len());
         for (i, start) in starts.into_iter().enumerate() {
             let cfg = LocalConfig {
                 evals: share,
@@ -278,11 +273,9 @@ impl Beam {
             p.evals += stats.evals;
             p.accepted += stats.accepted;
             p.kicks += stats.kicks;
-            if out.as_ref().is_none_or(|o| plan.reward > o.reward + 1e-9) {
-                out = Some(plan);
-            }
+            polished.push(plan);
         }
-        let out = out.expect("at least one start");
+        let out = best_of(&polished).clone();
         self.last.polish.gain = out.reward - from;
         out
     }

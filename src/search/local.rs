@@ -104,8 +104,8 @@ struct Current<'a> {
     /// `reach[p]`: the debris valid at `states[p]`, cheapest first by greedy-ratio's cost,
     /// once a search with [`LocalConfig::near`] has asked (kept while `states[p]` is).
     reach: Vec<Option<Vec<usize>>>,
-    /// The same from the station after a refuel at `states[p]`, once asked
-    /// ([`LocalConfig::refuel_pairs`]).
+    /// The same from the station after a refuel at `states[p]` (empty where that refuel is
+    /// invalid), once asked ([`LocalConfig::refuel_pairs`]).
     reach_refuel: Vec<Option<Vec<usize>>>,
 }
 
@@ -301,12 +301,17 @@ impl<'a> Search<'a> {
         apply: impl Fn(&mut Self, &mut Current<'a>, usize) -> bool,
     ) -> bool {
         let n = cur.states[0].n_debris();
-        self.scratch.clone_from(&cur.states[p]);
-        if self.scratch.step(n).is_none() {
-            return false;
-        }
         let (states, reach) = (&cur.states, &mut cur.reach_refuel);
-        let order = reach[p].get_or_insert_with(|| cheapest_first(&self.scratch));
+        let scratch = &mut self.scratch;
+        // empty when the refuel is not valid at `p`; computed once per kept state either way
+        let order = reach[p].get_or_insert_with(|| {
+            scratch.clone_from(&states[p]);
+            if scratch.step(n).is_some() {
+                cheapest_first(scratch)
+            } else {
+                Vec::new()
+            }
+        });
         cands.clear();
         nearest_unvisited(order, &states[states.len() - 1], self.near, cands);
         for &d in cands.iter() {
