@@ -112,6 +112,8 @@ fn planners(c: &mut Criterion) {
         adr::agents::Registry::new(MctsConfig::default(), adr::ppo::agent::checkpoint_net);
     for spec in [
         "beam:width=16,top_k=8".to_string(),
+        // mostly the local search's plan replays (the row kernel)
+        "beam:width=4,top_k=8,polish=50000,near=5".to_string(),
         format!("policy-rollout:policy={ck},top_k=8"),
         format!("puct:policy={ck},sims=100"),
         format!("puct:policy={ck},sims=100,batch=8"),

@@ -5,7 +5,7 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::env::AdrEnv;
+use crate::env::{AdrEnv, Replay, Transfer};
 use crate::planner::{Planner, valid_actions};
 
 /// What a greedy planner minimises.
@@ -23,11 +23,16 @@ impl Score {
     /// The score of target `k` in `env`'s current state.
     #[inline]
     pub fn of(self, env: &AdrEnv, k: usize) -> f64 {
-        let tr = &env.transfers()[k];
+        self.of_transfer(&env.transfers()[k], env.dv_rem_km_s(), env.t_rem_s())
+    }
+
+    /// The score of transfer `tr` with `dv_rem` km/s and `t_rem` s left.
+    #[inline]
+    pub fn of_transfer(self, tr: &Transfer, dv_rem: f64, t_rem: f64) -> f64 {
         match self {
             Score::Dv => tr.dv_km_s,
             Score::Time => tr.dt_s,
-            Score::Ratio => tr.ratio(env.dv_rem_km_s(), env.t_rem_s()),
+            Score::Ratio => tr.ratio(dv_rem, t_rem),
         }
     }
 }
@@ -53,6 +58,55 @@ pub fn greedy_action(env: &AdrEnv, score: Score) -> Option<usize> {
         best.map(|(_, k)| k)
     };
     argmin(true).or_else(|| if mask[n] { Some(n) } else { argmin(false) })
+}
+
+/// [`greedy_action`] in the state of a [`Replay`]: the same choice (tested), from the transfers
+/// of the debris not yet visited and the refuel's validity alone, without the env's mask and
+/// transfer table (what completing plans in a search needs).
+pub fn greedy_replay_action(r: &Replay<'_>, score: Score) -> Option<usize> {
+    let n = r.n_debris();
+    let (dv, t_rem) = (r.dv_rem_km_s(), r.t_rem_s());
+    // (score, debris) of the best debris that keeps the return reserve, and of the best at all
+    let mut safe: Option<(f64, usize)> = None;
+    let mut any: Option<(f64, usize)> = None;
+    for k in (0..n).filter(|&k| !r.visited(k)) {
+        let Some(tr) = r.transfer(k) else {
+            continue;
+        };
+        let s = score.of_transfer(&tr, dv, t_rem);
+        if any.is_none_or(|(b, _)| s < b) {
+            any = Some((s, k));
+        }
+        let unsafe_ = dv - tr.dv_km_s < r.return_lower_bound(k);
+        if !unsafe_ && safe.is_none_or(|(b, _)| s < b) {
+            safe = Some((s, k));
+        }
+    }
+    let pick = |best: Option<(f64, usize)>| best.map(|(_, k)| k);
+    pick(safe).or_else(|| {
+        if r.transfer(n).is_some() {
+            Some(n)
+        } else {
+            pick(any)
+        }
+    })
+}
+
+/// The greedy rule over `score` from `r`'s state to the end of the mission, on `r`
+/// ([`greedy_replay_action`] at each step): the sum of rewards, the actions appended to `plan`.
+pub fn greedy_replay_completion(
+    r: &mut Replay<'_>,
+    score: Score,
+    mut plan: Option<&mut Vec<usize>>,
+) -> f64 {
+    let mut total = 0.0;
+    while let Some(a) = greedy_replay_action(r, score) {
+        total += r.step(a).expect("greedy picks a valid action");
+        if let Some(p) = plan.as_deref_mut() {
+            p.push(a);
+        }
+    }
+    total
 }
 
 /// Greedy planner over a [`Score`].
@@ -114,20 +168,10 @@ impl Planner for RandomValid {
     }
 }
 
-/// Sum of rewards of following the greedy `score` planner from `env`'s state to the end.
-pub fn greedy_return(env: &mut AdrEnv, score: Score) -> f64 {
-    let mut total = 0.0;
-    while !env.is_done() {
-        let Some(a) = greedy_action(env, score) else {
-            break;
-        };
-        let s = env.step(a);
-        total += s.reward;
-        if s.terminated || s.truncated {
-            break;
-        }
-    }
-    total
+/// Sum of rewards of following the greedy `score` planner from `env`'s state to the end (on a
+/// [`Replay`]: the env is not stepped; the same actions as stepping it with [`greedy_action`]).
+pub fn greedy_return(env: &AdrEnv, score: Score) -> f64 {
+    greedy_replay_completion(&mut env.replay(), score, None)
 }
 
 /// One-step lookahead ("pilot method", spec §8.1): for the `top_k` valid debris by the base score,
@@ -171,7 +215,7 @@ impl Planner for Rollout {
             let s = e.step(a);
             let mut v = s.reward;
             if !s.terminated {
-                v += greedy_return(&mut e, self.score);
+                v += greedy_return(&e, self.score);
             }
             if best.is_none_or(|(bv, _)| v > bv + 1e-9) {
                 best = Some((v, a));
@@ -205,6 +249,73 @@ mod tests {
             assert!(env.is_done());
             assert!(out.visits > 0);
         }
+    }
+
+    /// The greedy rule on a replay takes the actions stepping the env with `greedy_action`
+    /// takes, with the same return, from the first state and from states part-way through, in
+    /// every scenario, under domain randomisation and with the return reserve in the mask; for
+    /// all three scores.
+    #[test]
+    fn greedy_on_a_replay_equals_greedy_on_the_env() {
+        let mut cfgs: Vec<EnvConfig> = [
+            Scenario::Nominal,
+            Scenario::ReducedTime,
+            Scenario::ReducedFuel,
+        ]
+        .map(EnvConfig::for_scenario)
+        .into();
+        cfgs.push(EnvConfig {
+            randomize: true,
+            ..Default::default()
+        });
+        cfgs.push(EnvConfig {
+            reserve_return: true,
+            scenario: Scenario::ReducedFuel,
+            ..Default::default()
+        });
+        let mut refuels = 0;
+        for (c, cfg) in cfgs.into_iter().enumerate() {
+            for seed in 0..3u64 {
+                let mut start = AdrEnv::new(cfg.clone(), 40 + seed).unwrap();
+                for score in [Score::Ratio, Score::Dv, Score::Time] {
+                    // from the first state, then after a few greedy-dv steps
+                    for skip in [0, 3] {
+                        let mut env = start.clone();
+                        for _ in 0..skip {
+                            if let Some(a) = greedy_action(&env, Score::Dv) {
+                                env.step(a);
+                            }
+                        }
+                        let mut plan = Vec::new();
+                        let got =
+                            greedy_replay_completion(&mut env.replay(), score, Some(&mut plan));
+                        let (mut want, mut acts) = (0.0, Vec::new());
+                        while let Some(a) = greedy_action(&env, score) {
+                            want += env.step(a).reward;
+                            acts.push(a);
+                        }
+                        assert!(env.is_done(), "config {c}, seed {seed}");
+                        assert_eq!(
+                            plan, acts,
+                            "config {c}, seed {seed}, {score:?}, skip {skip}"
+                        );
+                        assert_eq!(got, want, "config {c}, seed {seed}, {score:?}, skip {skip}");
+                        assert_eq!(greedy_return(&start, score), {
+                            let mut e = start.clone();
+                            let mut r = 0.0;
+                            while let Some(a) = greedy_action(&e, score) {
+                                r += e.step(a).reward;
+                            }
+                            r
+                        });
+                        refuels += acts.iter().filter(|&&a| a == env.n_debris()).count();
+                    }
+                }
+                start.reset();
+            }
+        }
+        // the refuel branch of the rule was taken
+        assert!(refuels > 0);
     }
 
     #[test]

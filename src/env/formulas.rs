@@ -467,10 +467,16 @@ impl Phase {
         let tau_a = wrap(if s.below { -xa } else { xa }) * s.inv_rho;
         let xb = s.k - self.phi_b;
         let tau_b = wrap(if s.below { -xb } else { xb }) * s.inv_rho;
-        let m = if s.leg1 { self.m1 } else { self.m0 };
+        // both products, then the select: selecting the factor instead compiles to a table
+        // lookup per lane (an extract of the mask) in the vectorised loops
+        let m_np = if s.leg1 {
+            self.m1 * s.inv_np
+        } else {
+            self.m0 * s.inv_np
+        };
         let d_a = tau_a + s.fixed_t;
         let d_b = self.w + tau_b + s.fixed_t;
-        let ok_a = s.valid & (self.coplanar | (m * s.inv_np <= tau_a));
+        let ok_a = s.valid & (self.coplanar | (m_np <= tau_a));
         let j_a = if ok_a {
             s.dv_a + kappa * d_a
         } else {

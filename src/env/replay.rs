@@ -10,6 +10,7 @@
 //! [`Row::evaluate`]: crate::env::row::Row::evaluate
 //! [`Row::pick_feasible`]: crate::env::row::Row::pick_feasible
 
+use crate::env::formulas::{DV_TOL, T_TOL};
 use crate::env::{AdrEnv, FieldTables, Mission, Progress, Transfer, max_steps};
 
 /// A cheap copy of an episode's state for replaying plans (see the module docs).
@@ -77,6 +78,38 @@ impl Replay<'_> {
         reserve_ok.then_some(tr)
     }
 
+    /// Whether stepping the debris `actions` from here, in order, must meet an action that is
+    /// not valid where it comes (up to the first action that is not a debris, where the
+    /// answer is `false`): the least Δv and the least duration of each transfer
+    /// ([`Row::least`], over the pairs the actions make when all are valid) add up to more
+    /// than what is left. A valid step costs at least those and at most what is left plus the
+    /// fit test's tolerance, so a sequence with no invalid action cannot exceed it. Only
+    /// bounds: `false` says nothing. Builds the rows of the objects passed through.
+    ///
+    /// [`Row::least`]: crate::env::row::Row::least
+    pub fn must_fail(&self, actions: impl IntoIterator<Item = usize>) -> bool {
+        // beyond the fit test's tolerance, a margin for the sums' rounding
+        const DV_MARGIN_KM_S: f64 = 1e-9;
+        const T_MARGIN_S: f64 = 1e-6;
+        let n = self.n_debris();
+        let dv_cap = self.p.dv_rem + DV_TOL + DV_MARGIN_KM_S;
+        let t_cap = self.mission.duration_s - self.p.t + T_TOL + T_MARGIN_S;
+        let (mut at, mut dv, mut dt) = (self.p.at, 0.0, 0.0);
+        for a in actions {
+            if a >= n {
+                return false;
+            }
+            let (ldv, ldt) = self.tables.row(at).least[a];
+            dv += ldv;
+            dt += ldt;
+            if dv > dv_cap || dt > t_cap {
+                return true;
+            }
+            at = a;
+        }
+        false
+    }
+
     /// Greedy-ratio's cost of action `a` here ([`Transfer::ratio`]), if `a` is valid.
     pub fn ratio_cost(&self, a: usize) -> Option<f64> {
         let t_rem = self.mission.duration_s - self.p.t;
@@ -102,6 +135,17 @@ impl Replay<'_> {
     /// Mission time elapsed, s.
     pub fn t_s(&self) -> f64 {
         self.p.t
+    }
+
+    /// Mission time left, s.
+    pub fn t_rem_s(&self) -> f64 {
+        self.mission.duration_s - self.p.t
+    }
+
+    /// The least Δv (km/s) that a return to the station from debris `k` can cost
+    /// ([`AdrEnv::return_lower_bound`]).
+    pub fn return_lower_bound(&self, k: usize) -> f64 {
+        self.tables.objects[k].lb_return
     }
 
     /// Δv left, km/s.
@@ -197,6 +241,47 @@ mod tests {
             scenario: Scenario::ReducedFuel,
             ..Default::default()
         });
+    }
+
+    /// `must_fail` is a sound bound: on random states and random debris sequences, whenever
+    /// it says a sequence must meet an invalid action, stepping that sequence does; and it
+    /// says so for some of them (long sequences from states with little left).
+    #[test]
+    fn must_fail_only_where_stepping_fails() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let (mut said, mut tried) = (0, 0);
+        for s in [
+            Scenario::Nominal,
+            Scenario::ReducedTime,
+            Scenario::ReducedFuel,
+        ] {
+            for case in 0..6u64 {
+                let mut env = AdrEnv::new(EnvConfig::for_scenario(s), 200 + case).unwrap();
+                let n = env.n_debris();
+                while !env.is_done() {
+                    let r = env.replay();
+                    for _ in 0..20 {
+                        let len = rng.random_range(1..12);
+                        let seq: Vec<usize> = (0..len).map(|_| rng.random_range(0..n)).collect();
+                        tried += 1;
+                        if r.must_fail(seq.iter().copied()) {
+                            said += 1;
+                            let mut x = r.clone();
+                            let all_valid = seq.iter().all(|&a| x.step(a).is_some());
+                            assert!(!all_valid, "{s:?}, case {case}, {seq:?}");
+                        }
+                    }
+                    // a sequence through the station is judged only up to it
+                    assert!(!r.must_fail([n, 0, 1]));
+                    let valid: Vec<usize> = (0..=n).filter(|&a| env.action_masks()[a]).collect();
+                    if valid.is_empty() {
+                        break;
+                    }
+                    env.step(valid[rng.random_range(0..valid.len())]);
+                }
+            }
+        }
+        assert!(said > tried / 50 && said < tried, "{said} of {tried}");
     }
 
     #[test]

@@ -117,17 +117,23 @@ pub struct Row {
     pub pairs: Vec<PairStatic>,
     /// The candidates, as columns for the vectorised choice.
     cols: RowCols,
+    /// Per target, the least Δv (km/s) and the least fixed duration (s) of its valid options
+    /// (+∞ where none is valid): what any transfer to it costs at least, at any time (the
+    /// phase waits only add to the fixed part). Bounds for searches ([`Replay::must_fail`]).
+    ///
+    /// [`Replay::must_fail`]: super::Replay::must_fail
+    pub least: Vec<(f64, f64)>,
 }
 
-/// A row's candidates as columns in one buffer (column-major: every target's entries of one
-/// column, then the next column), target-major within a column, each target's `C` entries
-/// padded with invalid ones to whole AVX2 vectors (`stride` per target). Flags are 0.0 / 1.0
-/// so that the option loop stays branch-free.
+/// A row's candidates as columns in one buffer, target-major (all columns of one target, then
+/// the next target's), each target's `C` entries padded with invalid ones to whole AVX2
+/// vectors (`stride` per column). Flags are 0.0 / 1.0 so that the option loop stays
+/// branch-free. One target's columns are one contiguous block (1.3 KB with the default 16
+/// candidates) because a search reads rows in no order and a whole row is larger than L2:
+/// column-major, one evaluation touched ten blocks 8 KB apart.
 #[derive(Clone, Debug)]
 struct RowCols {
     stride: usize,
-    /// Entries per column: targets × stride.
-    len: usize,
     data: Vec<f64>,
 }
 
@@ -147,18 +153,15 @@ impl RowCols {
     /// Columns for `targets` targets of `c_n` candidates each, all invalid.
     fn zeroed(targets: usize, c_n: usize) -> Self {
         let stride = c_n.next_multiple_of(LANES);
-        let len = targets * stride;
         RowCols {
             stride,
-            len,
-            data: vec![0.0; Self::COLUMNS * len],
+            data: vec![0.0; Self::COLUMNS * targets * stride],
         }
     }
 
     /// Store candidate `i` of target `b`.
     fn set(&mut self, b: usize, i: usize, s: &CandStatic) {
         let flag = |b: bool| if b { 1.0 } else { 0.0 };
-        let at = b * self.stride + i;
         for (c, v) in [
             (Self::K, s.k),
             (Self::BELOW, flag(s.below)),
@@ -171,15 +174,22 @@ impl RowCols {
             (Self::DV_B, s.dv_b),
             (Self::R_P, s.r_p),
         ] {
-            self.data[c * self.len + at] = v;
+            self.data[(b * Self::COLUMNS + c) * self.stride + i] = v;
         }
     }
 
     /// Column `c` of target `b` (`stride` entries).
     #[inline]
     fn col(&self, c: usize, b: usize) -> &[f64] {
-        let at = c * self.len + b * self.stride;
+        let at = (b * Self::COLUMNS + c) * self.stride;
         &self.data[at..at + self.stride]
+    }
+
+    /// All columns of target `b` (`COLUMNS` × `stride` entries).
+    #[inline]
+    fn block(&self, b: usize) -> &[f64] {
+        let w = Self::COLUMNS * self.stride;
+        &self.data[b * w..(b + 1) * w]
     }
 
     /// Candidate `i` of target `b` as stored (the scalar reference of the tests reads this).
@@ -292,6 +302,81 @@ avx2_or_plain! {
         } else {
             Choice::None
         }
+    }
+}
+
+/// Most slots per mode that [`fitting_costs`]' stack buffer holds: the default 16 candidates
+/// (the buffer is filled before each use, so it is kept small); rows with more candidates per
+/// target (longer offset lists) take [`option_costs`]' thread-local buffers instead.
+const FIT_STRIDE_MAX: usize = 16;
+
+avx2_or_plain! {
+    /// [`option_costs`] for the questions that need only the options that fit (plan replays
+    /// and feasibility tests), on one target's block of columns (`stride` per column, see
+    /// [`RowCols`]): each option's fitting J (+∞ where it does not fit), in a stack buffer of
+    /// mode A's slots then mode B's, then the slot the tie rule chooses among them
+    /// (`usize::MAX` if none fits) and its duration, or with `exists` only whether one fits
+    /// (slot `0` or `usize::MAX`). The same formula ([`Phase::option_cost`]), so the same choice to the bit
+    /// (tested); without the J and duration stores that only the best-at-all fallback reads.
+    fn fitting_costs(
+        ph: &Phase,
+        kappa: f64,
+        lim: &Limits,
+        block: &[f64],
+        stride: usize,
+        exists: bool,
+    ) -> (usize, f64) {
+        let n = stride.min(FIT_STRIDE_MAX);
+        let col = |c: usize| &block[c * stride..c * stride + n];
+        let (k, below, inv_rho) = (col(RowCols::K), col(RowCols::BELOW), col(RowCols::INV_RHO));
+        let (inv_np, leg1, valid) = (col(RowCols::INV_NP), col(RowCols::LEG1), col(RowCols::VALID));
+        let (fixed_t, dv_a, dv_b) = (col(RowCols::FIXED_T), col(RowCols::DV_A), col(RowCols::DV_B));
+        let mut jf = [f64::INFINITY; 2 * FIT_STRIDE_MAX];
+        let (jfa, jfb) = jf[..2 * n].split_at_mut(n);
+        for i in 0..n {
+            let c = ph.option_cost(
+                &OptionStatics {
+                    k: k[i],
+                    below: below[i] > 0.5,
+                    inv_rho: inv_rho[i],
+                    inv_np: inv_np[i],
+                    leg1: leg1[i] > 0.5,
+                    valid: valid[i] > 0.5,
+                    fixed_t: fixed_t[i],
+                    dv_a: dv_a[i],
+                    dv_b: dv_b[i],
+                },
+                kappa,
+                lim,
+            );
+            (jfa[i], jfb[i]) = (c.jf_a, c.jf_b);
+        }
+        let jf = &jf[..2 * n];
+        if exists {
+            return (if min_of(jf) < f64::INFINITY { 0 } else { usize::MAX }, 0.0);
+        }
+        let slot = pick(jf);
+        if slot == usize::MAX {
+            return (slot, 0.0);
+        }
+        // the chosen option's duration, by the same formula, for that option alone
+        let i = slot % n;
+        let c = ph.option_cost(
+            &OptionStatics {
+                k: k[i],
+                below: below[i] > 0.5,
+                inv_rho: inv_rho[i],
+                inv_np: inv_np[i],
+                leg1: leg1[i] > 0.5,
+                valid: valid[i] > 0.5,
+                fixed_t: fixed_t[i],
+                dv_a: dv_a[i],
+                dv_b: dv_b[i],
+            },
+            kappa,
+            lim,
+        );
+        (slot, if slot < n { c.d_a } else { c.d_b })
     }
 }
 
@@ -464,16 +549,20 @@ impl FieldTables {
         let mut pairs = Vec::with_capacity(self.objects.len());
         let mut cols = RowCols::zeroed(self.objects.len(), c_n);
         let chaser = PairStatics::chaser(p.mu, ca);
+        let mut least = Vec::with_capacity(self.objects.len());
         for (b, tb) in self.objects.iter().enumerate() {
             let geom = NodeAngles::between(&ca.frame, &tb.frame);
             let ps = chaser.to(tb, &geom);
             let mut i = 0;
+            let (mut dv_min, mut t_min) = (f64::INFINITY, f64::INFINITY);
             let mut push = |o: &OffsetStatic| {
                 i += 1;
                 if !o.valid {
                     return;
                 }
                 let c = ps.candidate(o.r_p, o.sqrt_2rp, o.v_p, o.t2, o.dvh2, o.k_part);
+                dv_min = dv_min.min(c.dv_a).min(c.dv_b);
+                t_min = t_min.min(c.fixed_t);
                 cols.set(
                     b,
                     i - 1,
@@ -502,11 +591,13 @@ impl FieldTables {
                 geom,
                 dn: tb.n - ca.n,
             });
+            least.push((dv_min, t_min));
         }
         Row {
             from: a,
             pairs,
             cols,
+            least,
         }
     }
 }
@@ -555,10 +646,17 @@ impl Row {
         extra_s: f64,
     ) -> Option<Transfer> {
         let lim = Limits::new(dv_rem, t_rem, extra_s);
-        self.with_costs(tables, b, t_s, &lim, Ask::Fits, |o, s, c| match c {
-            Choice::Fits(slot) => Some(self.slot_transfer(tables, b, s, slot, o.dt[slot], true)),
-            _ => None,
-        })
+        let ph = self.phase(tables, b, t_s);
+        let Some((slot, dt)) = self.fitting_slot(tables, b, &ph, &lim, false) else {
+            return self.with_costs(tables, b, t_s, &lim, Ask::Fits, |o, s, c| match c {
+                Choice::Fits(slot) => {
+                    Some(self.slot_transfer(tables, b, s, slot, o.dt[slot], true))
+                }
+                _ => None,
+            });
+        };
+        (slot != usize::MAX)
+            .then(|| self.slot_transfer(tables, b, self.cols.stride, slot, dt, true))
     }
 
     /// Whether any option to target `b` fits the resources; the same test as
@@ -574,9 +672,40 @@ impl Row {
         extra_s: f64,
     ) -> bool {
         let lim = Limits::new(dv_rem, t_rem, extra_s);
-        self.with_costs(tables, b, t_s, &lim, Ask::Exists, |_, _, c| {
-            matches!(c, Choice::Exists)
-        })
+        let ph = self.phase(tables, b, t_s);
+        match self.fitting_slot(tables, b, &ph, &lim, true) {
+            Some((slot, _)) => slot != usize::MAX,
+            None => self.with_costs(tables, b, t_s, &lim, Ask::Exists, |_, _, c| {
+                matches!(c, Choice::Exists)
+            }),
+        }
+    }
+
+    /// [`fitting_costs`] for target `b`: the slot of the option that fits and its duration
+    /// (slot `usize::MAX`: none; with `exists`, any slot: some option fits), or `None` when
+    /// the row has more than [`FIT_STRIDE_MAX`] slots per mode (the caller takes
+    /// [`option_costs`]).
+    #[inline]
+    fn fitting_slot(
+        &self,
+        tables: &FieldTables,
+        b: usize,
+        ph: &Phase,
+        lim: &Limits,
+        exists: bool,
+    ) -> Option<(usize, f64)> {
+        let c = &self.cols;
+        if c.stride > FIT_STRIDE_MAX {
+            return None;
+        }
+        Some(fitting_costs(
+            ph,
+            tables.phys.kappa,
+            lim,
+            c.block(b),
+            c.stride,
+            exists,
+        ))
     }
 
     /// Run [`option_costs`] for target `b` into this thread's buffers and hand them, the slots

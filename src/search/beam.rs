@@ -273,6 +273,7 @@ impl Beam {
             p.evals += stats.evals;
             p.accepted += stats.accepted;
             p.kicks += stats.kicks;
+            p.bounded += stats.bounded;
             polished.push(plan);
         }
         let out = best_of(&polished).clone();

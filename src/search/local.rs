@@ -13,7 +13,11 @@
 //! kept) with [`Replay`], which evaluates only the transfers the plan takes. An action that a
 //! change has made invalid is dropped from the plan ("repair"), so one change can trade a visit
 //! for a cheaper one and the slack that buys. Transfers depend on the time they start, so every
-//! action after a change is re-evaluated; nothing is assumed about costs.
+//! action after a change is re-evaluated; nothing is assumed about costs beyond sound bounds:
+//! where a replay would be rejected at its first dropped debris, and the least Δv and duration
+//! of the pairs ahead ([`Replay::must_fail`]) already show that a debris must drop, the change
+//! is rejected after its first action without replaying the rest (counted as replayed: the
+//! same search, in less time).
 //!
 //! The descent takes changes that add reward first, anywhere in the plan (tried from the
 //! plan's end back to its start: a late change replays less and disturbs less), and a change that
@@ -74,6 +78,9 @@ pub struct LocalStats {
     pub accepted: usize,
     /// Kicks made.
     pub kicks: usize,
+    /// Of the changed plans counted in `evals`, those rejected by the bounds of
+    /// [`Replay::must_fail`] without replaying past their first action.
+    pub bounded: usize,
     /// Reward gained over the starting plan.
     pub gain: f64,
 }
@@ -218,9 +225,20 @@ impl<'a> Search<'a> {
         } else {
             f64::INFINITY
         };
-        for (i, &a) in self.head.iter().chain(&cur.plan[rest..]).enumerate() {
+        let seq = || self.head.iter().chain(&cur.plan[rest..]).copied();
+        for (i, a) in seq().enumerate() {
             match self.scratch.step(a) {
-                Some(r) => reward += r,
+                Some(r) => {
+                    reward += r;
+                    // the replay would end at its first dropped debris when that drop already
+                    // leaves `need` out of reach; and when the bounds say a debris among the
+                    // next ones must drop, it is judged now, as that replay would judge it
+                    if i == 0 && reach - visit < need && self.scratch.must_fail(seq().skip(1)) {
+                        self.stats.evals += 1;
+                        self.stats.bounded += 1;
+                        return None;
+                    }
+                }
                 None if i == 0 => return None,
                 None if a < n => {
                     reach -= visit;

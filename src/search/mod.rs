@@ -22,7 +22,7 @@ pub mod rollout;
 
 use std::sync::Arc;
 
-use crate::baselines::{Score, greedy_action};
+use crate::baselines::{Score, greedy_replay_completion};
 use crate::env::AdrEnv;
 use crate::planner::{NetSource, PolicyNet, masked_argmax, valid_actions};
 
@@ -129,7 +129,9 @@ pub enum Base {
 impl Base {
     /// Run the base policy from each of `envs` to the end of its mission. Returns each env's sum
     /// of rewards from its state on; with `plans`, appends the actions taken to `plans[i]`.
-    /// Network completions are stepped together: one batched forward pass per step.
+    /// Network completions are stepped together: one batched forward pass per step, on the
+    /// envs themselves (left at the end); greedy ones on a [`Replay`](crate::env::Replay) of
+    /// each (the envs are left as they were).
     pub fn complete(
         &mut self,
         envs: &mut [AdrEnv],
@@ -139,16 +141,11 @@ impl Base {
         let alive = |e: &AdrEnv| !e.is_done() && e.action_masks().iter().any(|&m| m);
         match self {
             Base::Greedy(score) => {
-                for (i, e) in envs.iter_mut().enumerate() {
-                    while alive(e) {
-                        let Some(a) = greedy_action(e, *score) else {
-                            break;
-                        };
-                        ret[i] += e.step(a).reward;
-                        if let Some(p) = plans.as_deref_mut() {
-                            p[i].push(a);
-                        }
-                    }
+                // on a replay of each state: the same actions as stepping the env with
+                // greedy_action, without its mask and transfer table at every step
+                for (i, e) in envs.iter().enumerate() {
+                    let plan = plans.as_deref_mut().map(|p| &mut p[i]);
+                    ret[i] = greedy_replay_completion(&mut e.replay(), *score, plan);
                 }
             }
             Base::Net(nb) => {

@@ -282,7 +282,7 @@ impl Puct {
             };
             let v_net = values.as_ref().map_or(0.0, |v| v[r] as f64);
             let v_greedy = if lambda > 0.0 {
-                greedy_return(&mut env.clone(), Score::Ratio)
+                greedy_return(env, Score::Ratio)
             } else {
                 0.0
             };

@@ -1,5 +1,5 @@
 use super::*;
-use crate::baselines::{Greedy, greedy_return};
+use crate::baselines::{Greedy, greedy_action, greedy_return};
 use crate::env::{EnvConfig, Scenario};
 use crate::error::Result;
 use crate::planner::{Planner, run_episode};
@@ -415,7 +415,7 @@ fn batched_network_completions_equal_one_by_one() {
     let mut g = Base::Greedy(Score::Ratio);
     let r = g.complete(&mut envs.clone(), None);
     for (i, e) in envs.iter().enumerate() {
-        assert_eq!(r[i], greedy_return(&mut e.clone(), Score::Ratio));
+        assert_eq!(r[i], greedy_return(e, Score::Ratio));
     }
 }
 
@@ -631,6 +631,7 @@ fn puct_reports_its_root_visits() {
 #[test]
 fn local_search_returns_a_valid_plan_never_worse_than_its_start() {
     use crate::search::local::{LocalConfig, improve};
+    let (mut bounded, mut evals) = (0, 0);
     for sc in SCENARIOS {
         for seed in 0..3 {
             let env = env_of(sc, 30, seed);
@@ -659,9 +660,13 @@ fn local_search_returns_a_valid_plan_never_worse_than_its_start() {
                 assert!((r - plan.reward).abs() < 1e-9, "{sc:?} {seed}");
                 assert!((stats.gain - (plan.reward - start.reward)).abs() < 1e-9);
                 assert_eq!(improve(&env, start.clone(), &cfg).0, plan, "deterministic");
+                assert!(stats.bounded <= stats.evals, "{stats:?}");
+                (bounded, evals) = (bounded + stats.bounded, evals + stats.evals);
             }
         }
     }
+    // the bounds judged some changes without a replay, not all
+    assert!(bounded > 0 && bounded < evals, "{bounded} of {evals}");
 }
 
 #[test]
