@@ -360,7 +360,7 @@ avx2_or_plain! {
             return (slot, 0.0);
         }
         // the chosen option's duration, by the same formula, for that option alone
-        let i = slot % n;
+        let i = if slot < n { slot } else { slot - n };
         let c = ph.option_cost(
             &OptionStatics {
                 k: k[i],
@@ -647,16 +647,31 @@ impl Row {
     ) -> Option<Transfer> {
         let lim = Limits::new(dv_rem, t_rem, extra_s);
         let ph = self.phase(tables, b, t_s);
-        let Some((slot, dt)) = self.fitting_slot(tables, b, &ph, &lim, false) else {
-            return self.with_costs(tables, b, t_s, &lim, Ask::Fits, |o, s, c| match c {
-                Choice::Fits(slot) => {
-                    Some(self.slot_transfer(tables, b, s, slot, o.dt[slot], true))
-                }
-                _ => None,
-            });
+        // both paths give (slot, duration) in registers, and the transfer is built once: a
+        // transfer built on each path merged through the stack (a store-forwarding stall)
+        let (slot, dt) = match self.fitting_slot(tables, b, &ph, &lim, false) {
+            Some(fit) => fit,
+            None => self.fitting_slot_wide(tables, b, t_s, &lim),
         };
         (slot != usize::MAX)
             .then(|| self.slot_transfer(tables, b, self.cols.stride, slot, dt, true))
+    }
+
+    /// [`fitting_slot`](Self::fitting_slot) for rows wider than its stack buffer, through
+    /// [`option_costs`].
+    #[cold]
+    #[inline(never)]
+    fn fitting_slot_wide(
+        &self,
+        tables: &FieldTables,
+        b: usize,
+        t_s: f64,
+        lim: &Limits,
+    ) -> (usize, f64) {
+        self.with_costs(tables, b, t_s, lim, Ask::Fits, |o, _, c| match c {
+            Choice::Fits(slot) => (slot, o.dt[slot]),
+            _ => (usize::MAX, 0.0),
+        })
     }
 
     /// Whether any option to target `b` fits the resources; the same test as
@@ -935,15 +950,26 @@ mod tests {
     /// The vectorised choice (`evaluate`, `pick_feasible`, `feasible`) against the scalar loops it
     /// replaced, bit for bit, on random fields, chasers, times and resources: resources from
     /// ample down to scarce (where the fit test decides) and a few coplanar pairs (a debris on
-    /// the station's plane). Run with `ADR_SIMD=plain` too, as CI does.
+    /// the station's plane). Run with `ADR_SIMD=plain` too, as CI does. Also on rows wider
+    /// than the fits-only kernel's stack buffer (more phasing offsets: its fallback).
     #[test]
     fn vectorised_choice_equals_the_scalar_loops_bit_for_bit() {
-        let cfg = EnvConfig::default();
+        let wide = EnvConfig {
+            coe_offsets_km: vec![5.0, 10.0, 15.0, 20.0, 30.0, 40.0, 50.0, 75.0, 100.0],
+            ..Default::default()
+        };
+        assert!(wide.physics().n_candidates() > FIT_STRIDE_MAX);
+        for cfg in [EnvConfig::default(), wide] {
+            choice_equals_the_scalar_loops(&cfg);
+        }
+    }
+
+    fn choice_equals_the_scalar_loops(cfg: &EnvConfig) {
         let p = Arc::new(cfg.physics());
         let mut rng = ChaCha8Rng::seed_from_u64(17);
         let (mut picks, mut infeasible) = (0usize, 0usize);
         for f in 0..25 {
-            let mut field = DebrisField::sample(&mut rng, &cfg);
+            let mut field = DebrisField::sample(&mut rng, cfg);
             if f % 5 == 0 {
                 // coplanar with the station: no node, mode A always valid
                 field.debris[0].inc_rad = p.station.inc_rad;
