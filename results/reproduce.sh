@@ -12,7 +12,7 @@ ow=checkpoints/objectwise-randomized
 $bin --planners "beam:width=256,top_k=8,beam:policy=$ow,width=32,top_k=4,puct:policy=$ow,sims=4000,c=0.5,batch=16" \
     --scenarios nominal,time,fuel --cases 100 --seed 1000 --out results/best-known-search
 # the study's comparison, the object-wise policies, MCTS with greedy rollouts, and the search
-# planners (about 16 min on 2 cores with this version)
+# planners (about 14 min on 2 cores with this version)
 $bin $ck --planners mcts,mcts-greedy,greedy-ratio,rollout --planners-file configs/planners.toml \
     --scenarios nominal,time,fuel --cases 100 --seed 1000 --out results
 # search with the distilled MLP as base policy, prior and value, against the same searches with
