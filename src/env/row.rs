@@ -217,6 +217,56 @@ impl RowCols {
     }
 }
 
+/// One target's columns as the option kernels read them, `n` entries each (separate slices,
+/// as in the sweep, tell the compiler nothing aliases).
+#[derive(Clone, Copy)]
+struct TargetCols<'a> {
+    k: &'a [f64],
+    below: &'a [f64],
+    inv_rho: &'a [f64],
+    inv_np: &'a [f64],
+    leg1: &'a [f64],
+    valid: &'a [f64],
+    fixed_t: &'a [f64],
+    dv_a: &'a [f64],
+    dv_b: &'a [f64],
+}
+
+impl<'a> TargetCols<'a> {
+    /// The first `n` entries of each column of a target's `block` (`stride` per column).
+    #[inline(always)]
+    fn of_block(block: &'a [f64], stride: usize, n: usize) -> Self {
+        let col = |c: usize| &block[c * stride..c * stride + n];
+        TargetCols {
+            k: col(RowCols::K),
+            below: col(RowCols::BELOW),
+            inv_rho: col(RowCols::INV_RHO),
+            inv_np: col(RowCols::INV_NP),
+            leg1: col(RowCols::LEG1),
+            valid: col(RowCols::VALID),
+            fixed_t: col(RowCols::FIXED_T),
+            dv_a: col(RowCols::DV_A),
+            dv_b: col(RowCols::DV_B),
+        }
+    }
+
+    /// Entry `i` as the formulas take it.
+    #[inline(always)]
+    fn at(&self, i: usize) -> OptionStatics {
+        OptionStatics {
+            k: self.k[i],
+            below: self.below[i] > 0.5,
+            inv_rho: self.inv_rho[i],
+            inv_np: self.inv_np[i],
+            leg1: self.leg1[i] > 0.5,
+            valid: self.valid[i] > 0.5,
+            fixed_t: self.fixed_t[i],
+            dv_a: self.dv_a[i],
+            dv_b: self.dv_b[i],
+        }
+    }
+}
+
 /// Per-thread output of [`option_costs`]: per slot (mode A's `stride` slots, then mode B's)
 /// J, J where the option fits (else +∞) and the duration.
 #[derive(Default)]
@@ -237,49 +287,24 @@ avx2_or_plain! {
     /// fits (the sweep's rule, [`pick`]: the same choice as the scalar loop, see there); the
     /// formulas are the sweep's ([`Phase::option_cost`], the scalar `dt_a` and `dt_b` with a
     /// wrap that gives the same values), so the choice is the scalar loop's to the bit
-    /// (tested). Separate slices, as in the sweep, tell the compiler nothing aliases.
+    /// (tested).
     #[allow(clippy::too_many_arguments)]
     fn option_costs(
         ph: &Phase,
         kappa: f64,
         lim: &Limits,
-        k: &[f64],
-        below: &[f64],
-        inv_rho: &[f64],
-        inv_np: &[f64],
-        leg1: &[f64],
-        valid: &[f64],
-        fixed_t: &[f64],
-        dv_a: &[f64],
-        dv_b: &[f64],
+        cols: TargetCols<'_>,
         j: &mut [f64],
         jf: &mut [f64],
         dt: &mut [f64],
         ask: Ask,
     ) -> Choice {
-        let n = k.len();
-        let (below, inv_rho, inv_np) = (&below[..n], &inv_rho[..n], &inv_np[..n]);
-        let (leg1, valid, fixed_t) = (&leg1[..n], &valid[..n], &fixed_t[..n]);
-        let (dv_a, dv_b) = (&dv_a[..n], &dv_b[..n]);
+        let n = cols.k.len();
         let (ja, jb) = j[..2 * n].split_at_mut(n);
         let (jfa, jfb) = jf[..2 * n].split_at_mut(n);
         let (dta, dtb) = dt[..2 * n].split_at_mut(n);
         for i in 0..n {
-            let c = ph.option_cost(
-                &OptionStatics {
-                    k: k[i],
-                    below: below[i] > 0.5,
-                    inv_rho: inv_rho[i],
-                    inv_np: inv_np[i],
-                    leg1: leg1[i] > 0.5,
-                    valid: valid[i] > 0.5,
-                    fixed_t: fixed_t[i],
-                    dv_a: dv_a[i],
-                    dv_b: dv_b[i],
-                },
-                kappa,
-                lim,
-            );
+            let c = ph.option_cost(&cols.at(i), kappa, lim);
             (ja[i], dta[i], jfa[i]) = (c.j_a, c.d_a, c.jf_a);
             (jb[i], dtb[i], jfb[i]) = (c.j_b, c.d_b, c.jf_b);
         }
@@ -327,28 +352,11 @@ avx2_or_plain! {
         exists: bool,
     ) -> (usize, f64) {
         let n = stride.min(FIT_STRIDE_MAX);
-        let col = |c: usize| &block[c * stride..c * stride + n];
-        let (k, below, inv_rho) = (col(RowCols::K), col(RowCols::BELOW), col(RowCols::INV_RHO));
-        let (inv_np, leg1, valid) = (col(RowCols::INV_NP), col(RowCols::LEG1), col(RowCols::VALID));
-        let (fixed_t, dv_a, dv_b) = (col(RowCols::FIXED_T), col(RowCols::DV_A), col(RowCols::DV_B));
+        let cols = TargetCols::of_block(block, stride, n);
         let mut jf = [f64::INFINITY; 2 * FIT_STRIDE_MAX];
         let (jfa, jfb) = jf[..2 * n].split_at_mut(n);
         for i in 0..n {
-            let c = ph.option_cost(
-                &OptionStatics {
-                    k: k[i],
-                    below: below[i] > 0.5,
-                    inv_rho: inv_rho[i],
-                    inv_np: inv_np[i],
-                    leg1: leg1[i] > 0.5,
-                    valid: valid[i] > 0.5,
-                    fixed_t: fixed_t[i],
-                    dv_a: dv_a[i],
-                    dv_b: dv_b[i],
-                },
-                kappa,
-                lim,
-            );
+            let c = ph.option_cost(&cols.at(i), kappa, lim);
             (jfa[i], jfb[i]) = (c.jf_a, c.jf_b);
         }
         let jf = &jf[..2 * n];
@@ -361,21 +369,7 @@ avx2_or_plain! {
         }
         // the chosen option's duration, by the same formula, for that option alone
         let i = if slot < n { slot } else { slot - n };
-        let c = ph.option_cost(
-            &OptionStatics {
-                k: k[i],
-                below: below[i] > 0.5,
-                inv_rho: inv_rho[i],
-                inv_np: inv_np[i],
-                leg1: leg1[i] > 0.5,
-                valid: valid[i] > 0.5,
-                fixed_t: fixed_t[i],
-                dv_a: dv_a[i],
-                dv_b: dv_b[i],
-            },
-            kappa,
-            lim,
-        );
+        let c = ph.option_cost(&cols.at(i), kappa, lim);
         (slot, if slot < n { c.d_a } else { c.d_b })
     }
 }
@@ -748,15 +742,7 @@ impl Row {
                 &ph,
                 tables.phys.kappa,
                 lim,
-                c.col(RowCols::K, b),
-                c.col(RowCols::BELOW, b),
-                c.col(RowCols::INV_RHO, b),
-                c.col(RowCols::INV_NP, b),
-                c.col(RowCols::LEG1, b),
-                c.col(RowCols::VALID, b),
-                c.col(RowCols::FIXED_T, b),
-                c.col(RowCols::DV_A, b),
-                c.col(RowCols::DV_B, b),
+                TargetCols::of_block(c.block(b), s, s),
                 &mut o.j,
                 &mut o.jf,
                 &mut o.dt,
