@@ -41,23 +41,16 @@ impl Score {
 /// lower bound, the minimum score (ties to the lowest index); else refuel if valid; else the
 /// valid debris of minimum score; `None` if nothing is valid.
 pub fn greedy_action(env: &AdrEnv, score: Score) -> Option<usize> {
-    let n = env.n_debris();
     let mask = env.action_masks();
-    let dv = env.dv_rem_km_s();
-    let argmin = |safe_only: bool| {
-        let mut best: Option<(f64, usize)> = None;
-        for k in valid_actions(&mask[..n]) {
-            if safe_only && dv - env.transfers()[k].dv_km_s < env.return_lower_bound(k) {
-                continue;
-            }
-            let s = score.of(env, k);
-            if best.is_none_or(|(b, _)| s < b) {
-                best = Some((s, k));
-            }
-        }
-        best.map(|(_, k)| k)
-    };
-    argmin(true).or_else(|| if mask[n] { Some(n) } else { argmin(false) })
+    let n = env.n_debris();
+    greedy_rule(
+        n,
+        (env.dv_rem_km_s(), env.t_rem_s()),
+        score,
+        |k| mask[k].then(|| env.transfers()[k]),
+        |k| env.return_lower_bound(k),
+        || mask[n],
+    )
 }
 
 /// [`greedy_action`] in the state of a [`Replay`]: the same choice (tested), from the transfers
@@ -65,31 +58,46 @@ pub fn greedy_action(env: &AdrEnv, score: Score) -> Option<usize> {
 /// transfer table (what completing plans in a search needs).
 pub fn greedy_replay_action(r: &Replay<'_>, score: Score) -> Option<usize> {
     let n = r.n_debris();
-    let (dv, t_rem) = (r.dv_rem_km_s(), r.t_rem_s());
+    greedy_rule(
+        n,
+        (r.dv_rem_km_s(), r.t_rem_s()),
+        score,
+        |k| r.transfer(k),
+        |k| r.return_lower_bound(k),
+        || r.transfer(n).is_some(),
+    )
+}
+
+/// [`greedy_action`]'s rule over `n` debris with `(dv, t_rem)` left, whatever answers the
+/// questions: `transfer(k)`, debris `k`'s transfer where it is valid; `lower_bound(k)`, the
+/// least Δv of a return from it; `refuel_valid()`, whether a refuel is valid (asked only when
+/// no valid debris keeps the return reserve).
+fn greedy_rule(
+    n: usize,
+    (dv, t_rem): (f64, f64),
+    score: Score,
+    transfer: impl Fn(usize) -> Option<Transfer>,
+    lower_bound: impl Fn(usize) -> f64,
+    refuel_valid: impl FnOnce() -> bool,
+) -> Option<usize> {
     // (score, debris) of the best debris that keeps the return reserve, and of the best at all
     let mut safe: Option<(f64, usize)> = None;
     let mut any: Option<(f64, usize)> = None;
-    for k in (0..n).filter(|&k| !r.visited(k)) {
-        let Some(tr) = r.transfer(k) else {
+    for k in 0..n {
+        let Some(tr) = transfer(k) else {
             continue;
         };
         let s = score.of_transfer(&tr, dv, t_rem);
         if any.is_none_or(|(b, _)| s < b) {
             any = Some((s, k));
         }
-        let unsafe_ = dv - tr.dv_km_s < r.return_lower_bound(k);
-        if !unsafe_ && safe.is_none_or(|(b, _)| s < b) {
+        let short_of_reserve = dv - tr.dv_km_s < lower_bound(k);
+        if !short_of_reserve && safe.is_none_or(|(b, _)| s < b) {
             safe = Some((s, k));
         }
     }
     let pick = |best: Option<(f64, usize)>| best.map(|(_, k)| k);
-    pick(safe).or_else(|| {
-        if r.transfer(n).is_some() {
-            Some(n)
-        } else {
-            pick(any)
-        }
-    })
+    pick(safe).or_else(|| if refuel_valid() { Some(n) } else { pick(any) })
 }
 
 /// The greedy rule over `score` from `r`'s state to the end of the mission, on `r`
@@ -300,16 +308,16 @@ mod tests {
                             "config {c}, seed {seed}, {score:?}, skip {skip}"
                         );
                         assert_eq!(got, want, "config {c}, seed {seed}, {score:?}, skip {skip}");
-                        assert_eq!(greedy_return(&start, score), {
-                            let mut e = start.clone();
-                            let mut r = 0.0;
-                            while let Some(a) = greedy_action(&e, score) {
-                                r += e.step(a).reward;
-                            }
-                            r
-                        });
                         refuels += acts.iter().filter(|&&a| a == env.n_debris()).count();
                     }
+                    assert_eq!(greedy_return(&start, score), {
+                        let mut e = start.clone();
+                        let mut r = 0.0;
+                        while let Some(a) = greedy_action(&e, score) {
+                            r += e.step(a).reward;
+                        }
+                        r
+                    });
                 }
                 start.reset();
             }

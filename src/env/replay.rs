@@ -63,7 +63,7 @@ impl Replay<'_> {
         }
         let phys = &self.tables.phys;
         let extra = if a == n { phys.refuel_dwell_s } else { 0.0 };
-        let t_rem = self.mission.duration_s - self.p.t;
+        let t_rem = self.t_rem_s();
         let tr = self.tables.row(self.p.at).pick_feasible(
             self.tables,
             a,
@@ -74,7 +74,7 @@ impl Replay<'_> {
         )?;
         let reserve_ok = a == n
             || !phys.reserve_return
-            || self.p.dv_rem - tr.dv_km_s >= self.tables.objects[a].lb_return;
+            || self.p.dv_rem - tr.dv_km_s >= self.return_lower_bound(a);
         reserve_ok.then_some(tr)
     }
 
@@ -93,7 +93,7 @@ impl Replay<'_> {
         const T_MARGIN_S: f64 = 1e-6;
         let n = self.n_debris();
         let dv_cap = self.p.dv_rem + DV_TOL + DV_MARGIN_KM_S;
-        let t_cap = self.mission.duration_s - self.p.t + T_TOL + T_MARGIN_S;
+        let t_cap = self.t_rem_s() + T_TOL + T_MARGIN_S;
         let (mut at, mut dv, mut dt) = (self.p.at, 0.0, 0.0);
         for a in actions {
             if a >= n {
@@ -112,8 +112,7 @@ impl Replay<'_> {
 
     /// Greedy-ratio's cost of action `a` here ([`Transfer::ratio`]), if `a` is valid.
     pub fn ratio_cost(&self, a: usize) -> Option<f64> {
-        let t_rem = self.mission.duration_s - self.p.t;
-        Some(self.transfer(a)?.ratio(self.p.dv_rem, t_rem))
+        Some(self.transfer(a)?.ratio(self.p.dv_rem, self.t_rem_s()))
     }
 
     /// Take action `a` if it is valid here, returning its reward; otherwise change nothing and
@@ -155,8 +154,7 @@ impl Replay<'_> {
 
     /// Resource slack: the fractions of Δv and time left, summed (as [`crate::search::slack`]).
     pub fn slack(&self) -> f64 {
-        self.p.dv_rem / self.mission.dv_max_km_s
-            + (self.mission.duration_s - self.p.t) / self.mission.duration_s
+        self.p.dv_rem / self.mission.dv_max_km_s + self.t_rem_s() / self.mission.duration_s
     }
 
     /// Debris visited.

@@ -614,7 +614,8 @@ impl Row {
         extra_s: f64,
     ) -> Transfer {
         let lim = Limits::new(dv_rem, t_rem, extra_s);
-        self.with_costs(tables, b, t_s, &lim, Ask::FitsOrBest, |o, s, c| match c {
+        let ph = self.phase(tables, b, t_s);
+        self.with_costs(tables, b, &ph, &lim, Ask::FitsOrBest, |o, s, c| match c {
             Choice::Fits(slot) => self.slot_transfer(tables, b, s, slot, o.dt[slot], true),
             Choice::Best(slot) => self.slot_transfer(tables, b, s, slot, o.dt[slot], false),
             // no valid option at all (the scalar rule's untouched start); `Exists` is not asked
@@ -641,31 +642,11 @@ impl Row {
     ) -> Option<Transfer> {
         let lim = Limits::new(dv_rem, t_rem, extra_s);
         let ph = self.phase(tables, b, t_s);
-        // both paths give (slot, duration) in registers, and the transfer is built once: a
-        // transfer built on each path merged through the stack (a store-forwarding stall)
-        let (slot, dt) = match self.fitting_slot(tables, b, &ph, &lim, false) {
-            Some(fit) => fit,
-            None => self.fitting_slot_wide(tables, b, t_s, &lim),
-        };
+        // (slot, duration) comes back in registers and the transfer is built once: a transfer
+        // built on each of two paths merged through the stack (a store-forwarding stall)
+        let (slot, dt) = self.fitting_slot(tables, b, &ph, &lim, false);
         (slot != usize::MAX)
             .then(|| self.slot_transfer(tables, b, self.cols.stride, slot, dt, true))
-    }
-
-    /// [`fitting_slot`](Self::fitting_slot) for rows wider than its stack buffer, through
-    /// [`option_costs`].
-    #[cold]
-    #[inline(never)]
-    fn fitting_slot_wide(
-        &self,
-        tables: &FieldTables,
-        b: usize,
-        t_s: f64,
-        lim: &Limits,
-    ) -> (usize, f64) {
-        self.with_costs(tables, b, t_s, lim, Ask::Fits, |o, _, c| match c {
-            Choice::Fits(slot) => (slot, o.dt[slot]),
-            _ => (usize::MAX, 0.0),
-        })
     }
 
     /// Whether any option to target `b` fits the resources; the same test as
@@ -682,18 +663,12 @@ impl Row {
     ) -> bool {
         let lim = Limits::new(dv_rem, t_rem, extra_s);
         let ph = self.phase(tables, b, t_s);
-        match self.fitting_slot(tables, b, &ph, &lim, true) {
-            Some((slot, _)) => slot != usize::MAX,
-            None => self.with_costs(tables, b, t_s, &lim, Ask::Exists, |_, _, c| {
-                matches!(c, Choice::Exists)
-            }),
-        }
+        self.fitting_slot(tables, b, &ph, &lim, true).0 != usize::MAX
     }
 
-    /// [`fitting_costs`] for target `b`: the slot of the option that fits and its duration
-    /// (slot `usize::MAX`: none; with `exists`, any slot: some option fits), or `None` when
-    /// the row has more than [`FIT_STRIDE_MAX`] slots per mode (the caller takes
-    /// [`option_costs`]).
+    /// The slot of the option to target `b` that fits and its duration (slot `usize::MAX`:
+    /// none; with `exists`, any slot: some option fits): [`fitting_costs`], or for rows with
+    /// more than [`FIT_STRIDE_MAX`] slots per mode [`fitting_slot_wide`](Self::fitting_slot_wide).
     #[inline]
     fn fitting_slot(
         &self,
@@ -702,34 +677,46 @@ impl Row {
         ph: &Phase,
         lim: &Limits,
         exists: bool,
-    ) -> Option<(usize, f64)> {
+    ) -> (usize, f64) {
         let c = &self.cols;
         if c.stride > FIT_STRIDE_MAX {
-            return None;
+            return self.fitting_slot_wide(tables, b, ph, lim, exists);
         }
-        Some(fitting_costs(
-            ph,
-            tables.phys.kappa,
-            lim,
-            c.block(b),
-            c.stride,
-            exists,
-        ))
+        fitting_costs(ph, tables.phys.kappa, lim, c.block(b), c.stride, exists)
     }
 
-    /// Run [`option_costs`] for target `b` into this thread's buffers and hand them, the slots
-    /// per mode and the choice to `f`.
+    /// [`fitting_slot`](Self::fitting_slot) for rows wider than its stack buffer, through
+    /// [`option_costs`].
+    #[cold]
+    #[inline(never)]
+    fn fitting_slot_wide(
+        &self,
+        tables: &FieldTables,
+        b: usize,
+        ph: &Phase,
+        lim: &Limits,
+        exists: bool,
+    ) -> (usize, f64) {
+        let ask = if exists { Ask::Exists } else { Ask::Fits };
+        self.with_costs(tables, b, ph, lim, ask, |o, _, c| match c {
+            Choice::Fits(slot) => (slot, o.dt[slot]),
+            Choice::Exists => (0, 0.0),
+            Choice::Best(_) | Choice::None => (usize::MAX, 0.0),
+        })
+    }
+
+    /// Run [`option_costs`] for target `b` at phase `ph` into this thread's buffers and hand
+    /// them, the slots per mode and the choice to `f`.
     #[inline]
     fn with_costs<R>(
         &self,
         tables: &FieldTables,
         b: usize,
-        t_s: f64,
+        ph: &Phase,
         lim: &Limits,
         ask: Ask,
         f: impl FnOnce(&OptionCosts, usize, Choice) -> R,
     ) -> R {
-        let ph = self.phase(tables, b, t_s);
         let c = &self.cols;
         let s = c.stride;
         COSTS.with_borrow_mut(|o| {
@@ -739,7 +726,7 @@ impl Row {
                 }
             }
             let choice = option_costs(
-                &ph,
+                ph,
                 tables.phys.kappa,
                 lim,
                 TargetCols::of_block(c.block(b), s, s),
