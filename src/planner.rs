@@ -5,7 +5,7 @@
 //! batched network interface through which search uses a trained policy
 //! without importing burn (the `ppo` module implements it).
 
-use crate::env::{AdrEnv, EnvConfig, PlaneMode};
+use crate::env::{AdrEnv, EnvConfig, ObsLayout, PlaneMode};
 use crate::error::Result;
 
 /// A mission planner.
@@ -94,6 +94,11 @@ pub trait PolicyNet: Send {
     fn logits(&mut self, obs: &[f32], batch: usize, logits: &mut Vec<f32>) {
         let mut values = Vec::new();
         self.evaluate(obs, batch, logits, &mut values);
+    }
+
+    /// The observation the network reads (the spec's unless it says otherwise).
+    fn layout(&self) -> ObsLayout {
+        ObsLayout::Spec
     }
 }
 

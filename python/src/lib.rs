@@ -717,7 +717,7 @@ impl PyPolicy {
             net: Mutex::new(source.instance()),
             name: source.name(),
             meta_json: json(&meta).map_err(py_err)?,
-            obs_size: env::obs_size(n),
+            obs_size: meta.obs_size,
             n_actions: env::n_actions(n),
         })
     }

@@ -11,6 +11,7 @@ pub mod config;
 pub mod field;
 pub mod formulas;
 pub(crate) mod helper;
+pub mod lookahead;
 pub mod replay;
 pub mod row;
 pub mod sweep;
@@ -24,6 +25,7 @@ use rand_chacha::ChaCha8Rng;
 
 pub use config::{EnvConfig, Mission, Physics, Randomization, Scenario};
 pub use field::{DebrisField, case_seed};
+pub use lookahead::{N_LOOKAHEAD, ObsLayout};
 pub use replay::Replay;
 pub use row::{FieldTables, Transfer};
 pub use transfer::PlaneMode;

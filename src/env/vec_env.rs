@@ -7,7 +7,7 @@
 //! Environment i's RNG is seeded with [`env_seed`]`(seed, i)`, so the trajectories
 //! depend on the seed only, never on the thread count.
 
-use crate::env::{AdrEnv, EnvConfig, PlaneMode, StepInfo, obs_size};
+use crate::env::{AdrEnv, EnvConfig, ObsLayout, PlaneMode, StepInfo};
 use crate::error::Result;
 
 /// Seed of environment `index` of a vectorized env with base `seed` (SplitMix64 of both).
@@ -73,6 +73,7 @@ struct Job<'a> {
     trunc: &'a mut bool,
     epr: &'a mut f64,
     epl: &'a mut usize,
+    layout: ObsLayout,
     act: usize,
     done: Option<EpisodeStats>,
 }
@@ -88,7 +89,7 @@ impl Job<'_> {
         *self.epr += s.reward;
         *self.epl += 1;
         if s.terminated || s.truncated {
-            env.write_observation(self.fin);
+            env.write_observation_as(self.layout, self.fin);
             self.done = Some(EpisodeStats {
                 env: self.index,
                 reward: *self.epr,
@@ -100,7 +101,7 @@ impl Job<'_> {
             *self.epl = 0;
             env.reset();
         }
-        env.write_observation(self.obs);
+        env.write_observation_as(self.layout, self.obs);
         self.masks.copy_from_slice(env.action_masks());
     }
 }
@@ -109,6 +110,7 @@ impl Job<'_> {
 #[derive(Clone, Debug)]
 pub struct VecEnv {
     envs: Vec<AdrEnv>,
+    layout: ObsLayout,
     obs_size: usize,
     n_actions: usize,
     /// Current observations, `n_envs × obs_size`.
@@ -137,6 +139,19 @@ impl VecEnv {
     /// # Errors
     /// [`crate::Error::Config`] for an invalid config or `n_envs == 0`.
     pub fn new(cfg: &EnvConfig, n_envs: usize, seed: u64) -> Result<Self> {
+        Self::with_layout(cfg, n_envs, seed, ObsLayout::Spec)
+    }
+
+    /// [`new`](Self::new) with observations in `layout` (the spec's for `new`).
+    ///
+    /// # Errors
+    /// As [`new`](Self::new).
+    pub fn with_layout(
+        cfg: &EnvConfig,
+        n_envs: usize,
+        seed: u64,
+        layout: ObsLayout,
+    ) -> Result<Self> {
         if n_envs == 0 {
             return Err(crate::Error::config("n_envs", "must be at least 1"));
         }
@@ -147,7 +162,7 @@ impl VecEnv {
                 Ok(e)
             })
             .collect::<Result<Vec<_>>>()?;
-        let os = obs_size(cfg.n_debris);
+        let os = layout.obs_size(cfg.n_debris);
         let na = cfg.n_debris + 1;
         let mut v = VecEnv {
             obs: vec![0.0; n_envs * os],
@@ -161,6 +176,7 @@ impl VecEnv {
             ep_len: vec![0; n_envs],
             finished: Vec::new(),
             envs,
+            layout,
             obs_size: os,
             n_actions: na,
         };
@@ -174,7 +190,7 @@ impl VecEnv {
     fn load_state(&mut self, i: usize) {
         let (os, na) = (self.obs_size, self.n_actions);
         let e = &self.envs[i];
-        e.write_observation(&mut self.obs[i * os..(i + 1) * os]);
+        e.write_observation_as(self.layout, &mut self.obs[i * os..(i + 1) * os]);
         self.masks[i * na..(i + 1) * na].copy_from_slice(e.action_masks());
     }
 
@@ -247,6 +263,7 @@ impl VecEnv {
                         trunc,
                         epr,
                         epl,
+                        layout: self.layout,
                         act,
                         done: None,
                     })

@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use crate::env::{AdrEnv, EnvConfig};
+use crate::env::{AdrEnv, EnvConfig, ObsLayout};
 use crate::error::Result;
 use crate::planner::{Planner, PlannerFactory, PolicyNet};
 use crate::ppo::checkpoint;
@@ -35,8 +35,9 @@ impl PpoPlanner {
 
     /// The network's logits for `env`'s observation.
     pub fn logits(&mut self, env: &AdrEnv) -> Vec<f32> {
-        self.obs.resize(env.obs_size(), 0.0);
-        env.write_observation(&mut self.obs);
+        let layout = self.net.layout();
+        self.obs.resize(env.obs_size_as(layout), 0.0);
+        env.write_observation_as(layout, &mut self.obs);
         self.net.logits(&self.obs, 1, &mut self.logits);
         self.logits.clone()
     }
@@ -127,6 +128,10 @@ impl PolicyNet for NetEval {
 
     fn logits(&mut self, obs: &[f32], batch: usize, logits: &mut Vec<f32>) {
         self.host.forward_logits(obs, batch, logits);
+    }
+
+    fn layout(&self) -> ObsLayout {
+        self.host.layout()
     }
 }
 

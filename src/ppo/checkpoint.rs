@@ -17,7 +17,7 @@ use burn::module::Module;
 use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 
-use crate::env::EnvConfig;
+use crate::env::{EnvConfig, ObsLayout};
 use crate::error::{Error, Result, write_atomic};
 use crate::ppo::config::{
     Activation, InitConfig, InitOptimizer, PolicyConfig, PolicyKind, RowOrder,
@@ -46,6 +46,9 @@ pub struct Architecture {
     /// some: the head count changes no shape).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub attention: Option<[usize; 2]>,
+    /// The observation layout it reads (recorded only when not the spec's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub observation: Option<ObsLayout>,
     /// Shape of every parameter tensor, in the module's order.
     pub shapes: Vec<Vec<usize>>,
     /// Number of scalar parameters.
@@ -63,6 +66,7 @@ impl Architecture {
             row_order: (policy.row_order != RowOrder::Given).then_some(policy.row_order),
             attention: (policy.kind == PolicyKind::Objectwise && policy.attention_blocks > 0)
                 .then_some([policy.attention_blocks, policy.attention_heads]),
+            observation: (model.layout() != ObsLayout::Spec).then_some(model.layout()),
             shapes: model.param_shapes(),
             parameters: model.num_params(),
         }
@@ -85,6 +89,11 @@ impl Architecture {
             ),
             ("row_order", dbg(&recorded.row_order), dbg(&self.row_order)),
             ("attention", dbg(&recorded.attention), dbg(&self.attention)),
+            (
+                "observation",
+                dbg(&recorded.observation),
+                dbg(&self.observation),
+            ),
             ("shapes", dbg(&recorded.shapes), dbg(&self.shapes)),
             (
                 "parameters",
@@ -129,7 +138,7 @@ impl Meta {
     pub fn new(env: EnvConfig, policy: PolicyConfig, global_step: u64, eval: Option<f64>) -> Self {
         Meta {
             format: FORMAT.into(),
-            obs_size: crate::env::obs_size(env.n_debris),
+            obs_size: policy.observation.obs_size(env.n_debris),
             n_actions: env.n_debris + 1,
             env,
             policy,
@@ -244,7 +253,9 @@ pub fn read_meta(dir: &Path) -> Result<Meta> {
             format!("format {:?}, expected {FORMAT:?}", m.format),
         ));
     }
-    if m.obs_size != crate::env::obs_size(m.env.n_debris) || m.n_actions != m.env.n_debris + 1 {
+    if m.obs_size != m.policy.observation.obs_size(m.env.n_debris)
+        || m.n_actions != m.env.n_debris + 1
+    {
         return Err(ck_err(&p, "obs_size / n_actions do not match env.n_debris"));
     }
     Ok(m)
@@ -499,5 +510,55 @@ mod tests {
         .unwrap();
         let e = load_model(&ck, &device).unwrap_err().to_string();
         assert!(e.contains("meta.json") && e.contains("attention"), "{e}");
+    }
+
+    /// A network reading the lookahead layout saves and loads to the same outputs on 830-float
+    /// observations, records its layout, and a meta.json edited back to the spec's layout is
+    /// refused: by its obs_size, or (obs_size edited too) by the weights' shapes.
+    #[test]
+    fn lookahead_round_trips_and_its_layout_is_checked() {
+        let device = crate::ppo::default_device();
+        let policy = PolicyConfig {
+            kind: PolicyKind::Objectwise,
+            observation: ObsLayout::Lookahead,
+            ..Default::default()
+        };
+        let env = EnvConfig::default();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let model = ActorCritic::new(&policy, env.n_debris, &mut rng, &device).unwrap();
+        assert_eq!(model.layout(), ObsLayout::Lookahead);
+        let dir = tempfile::tempdir().unwrap();
+        let ck = dir.path().join("ck");
+        let meta = Meta::new(env.clone(), policy.clone(), 0, None);
+        assert_eq!(meta.obs_size, 830);
+        write_dir(&ck, |d| save_model(d, &model, &meta)).unwrap();
+        let read = read_meta(&ck).unwrap();
+        assert_eq!(
+            read.architecture.unwrap().observation,
+            Some(ObsLayout::Lookahead)
+        );
+        let (back, _) = load_model(&ck, &device).unwrap();
+        assert_eq!(back.layout(), ObsLayout::Lookahead);
+        let obs = crate::env::AdrEnv::new(env, 2)
+            .unwrap()
+            .observation_as(ObsLayout::Lookahead);
+        assert_eq!(
+            model.forward_host(&obs, 1, &device),
+            back.forward_host(&obs, 1, &device)
+        );
+        let text = std::fs::read_to_string(ck.join("meta.json")).unwrap();
+        let from = "\"observation\": \"lookahead\"";
+        assert!(text.contains(from), "{text}");
+        let edited = text.replace(from, "\"observation\": \"spec\"");
+        std::fs::write(ck.join("meta.json"), &edited).unwrap();
+        let e = load_model(&ck, &device).unwrap_err().to_string();
+        assert!(e.contains("obs_size"), "{e}");
+        std::fs::write(
+            ck.join("meta.json"),
+            edited.replace("\"obs_size\": 830", "\"obs_size\": 626"),
+        )
+        .unwrap();
+        let e = load_model(&ck, &device).unwrap_err().to_string();
+        assert!(e.contains("row_in") && e.contains("[16, 64]"), "{e}");
     }
 }

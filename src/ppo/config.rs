@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
-use crate::env::{EnvConfig, Scenario};
+use crate::env::{EnvConfig, ObsLayout, Scenario};
 use crate::error::{Error, Result};
 
 /// Learning-rate schedule over the run.
@@ -278,6 +278,15 @@ pub struct PolicyConfig {
     pub attention_blocks: usize,
     /// Heads of each attention block; must divide `object_hidden[0]`.
     pub attention_heads: usize,
+    /// The observation the network reads: `"spec"` (spec §5.5, the default) or
+    /// `"lookahead"` (each object row widened with four features of the state its action
+    /// leads to, [`ObsLayout::Lookahead`]; not with `row_order = "cost"`).
+    #[serde(skip_serializing_if = "is_spec")]
+    pub observation: ObsLayout,
+}
+
+fn is_spec(l: &ObsLayout) -> bool {
+    *l == ObsLayout::Spec
 }
 
 impl Default for PolicyConfig {
@@ -292,6 +301,7 @@ impl Default for PolicyConfig {
             row_order: RowOrder::Given,
             attention_blocks: 0,
             attention_heads: 4,
+            observation: ObsLayout::Spec,
         }
     }
 }
@@ -491,6 +501,12 @@ impl TrainConfig {
                 "applies to kind = \"mlp\" only (the object-wise network reads every row alike)",
             ));
         }
+        if self.policy.row_order != RowOrder::Given && self.policy.observation != ObsLayout::Spec {
+            return Err(Error::config(
+                "policy.observation",
+                "\"lookahead\" cannot be combined with row_order = \"cost\" (the sort reads rows of the spec's 12 features)",
+            ));
+        }
         if self.policy.attention_blocks > 0 {
             if self.policy.kind != PolicyKind::Objectwise {
                 return Err(Error::config(
@@ -590,6 +606,27 @@ mod tests {
                 .unwrap_err()
                 .to_string();
         assert!(e.contains("policy.row_order") && e.contains("mlp"), "{e}");
+    }
+
+    #[test]
+    fn observation_reads_spec_or_lookahead_and_refuses_the_cost_order() {
+        let p = std::path::Path::new("c.toml");
+        let read = |text: &str| TrainConfig::from_toml(text, p);
+        assert_eq!(TrainConfig::default().policy.observation, ObsLayout::Spec);
+        let c = read("[policy]\nkind = \"objectwise\"\nobservation = \"lookahead\"\n").unwrap();
+        assert_eq!(c.policy.observation, ObsLayout::Lookahead);
+        assert!(c.validate().is_ok());
+        let e = read("[policy]\nobservation = \"wide\"\n").unwrap_err().to_string();
+        assert!(e.contains("observation") && e.contains("lookahead"), "{e}");
+        let e = read("[policy]\nrow_order = \"cost\"\nobservation = \"lookahead\"\n")
+            .unwrap()
+            .validate()
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("policy.observation") && e.contains("row_order"), "{e}");
+        // the spec's layout is the default, so configs and checkpoints do not write it
+        let text = toml::to_string(&TrainConfig::default()).unwrap();
+        assert!(!text.contains("observation"), "{text}");
     }
 
     #[test]

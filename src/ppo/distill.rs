@@ -269,12 +269,13 @@ pub struct DistillSummary {
 }
 
 /// Append the observation and mask of one state with debris `perm[j]` moved to slot `j` (the
-/// global features and the station's row stay).
+/// global features and the station's row stay), rows of any layout's width.
 fn permute_row(obs: &[f32], mask: &[bool], perm: &[usize], o: &mut Vec<f32>, m: &mut Vec<bool>) {
-    use crate::env::{N_CHASER, N_GLOBAL, N_PER_OBJECT};
+    use crate::env::{N_CHASER, N_GLOBAL};
     let n = perm.len();
-    let (head, per) = (N_GLOBAL + N_CHASER, N_PER_OBJECT);
-    debug_assert_eq!(obs.len(), crate::env::obs_size(n));
+    let head = N_GLOBAL + N_CHASER;
+    let per = (obs.len() - head) / (n + 1);
+    debug_assert_eq!(obs.len(), head + per * (n + 1));
     o.extend_from_slice(&obs[..head]);
     for &p in perm {
         o.extend_from_slice(&obs[head + per * p..head + per * (p + 1)]);
@@ -327,7 +328,8 @@ fn collect_round(
 ) -> Result<Played> {
     let (n, p_expert) = (dc.episodes, dc.beta.powi(round as i32));
     let visits = dc.target == DistillTarget::Visits;
-    let (os, na) = (envs[0].obs_size(), envs[0].n_debris + 1);
+    let layout = model.layout();
+    let (os, na) = (layout.obs_size(envs[0].n_debris), envs[0].n_debris + 1);
     let mut eps: Vec<Episode> = (0..n)
         .map(|k| {
             let seed = seed(k);
@@ -353,7 +355,9 @@ fn collect_round(
         }
         let mut obs = vec![0.0f32; live.len() * os];
         for (j, &i) in live.iter().enumerate() {
-            eps[i].env.write_observation(&mut obs[j * os..(j + 1) * os]);
+            eps[i]
+                .env
+                .write_observation_as(layout, &mut obs[j * os..(j + 1) * os]);
         }
         let (logits, _) = forward_cpu(model, &obs, live.len(), device);
         let own: Vec<usize> = live
@@ -426,7 +430,10 @@ fn train_round(
     lr: f64,
     ad: &burn::tensor::Device,
 ) -> (ActorCritic, f64, f64) {
-    let (os, na) = (cfg.env.obs_size(), cfg.env.n_debris + 1);
+    let (os, na) = (
+        cfg.policy.observation.obs_size(cfg.env.n_debris),
+        cfg.env.n_debris + 1,
+    );
     let n = data.len();
     let mut idx: Vec<usize> = (0..n).collect();
     let n_debris = cfg.env.n_debris;
@@ -565,7 +572,10 @@ pub fn distill(
         (model, optim) = checkpoint::load_init(init, &cfg.policy, cfg.env.n_debris, &ad, optim)?;
     }
     let ids = param_ids(&model);
-    let (os, na) = (cfg.env.obs_size(), cfg.env.n_debris + 1);
+    let (os, na) = (
+        cfg.policy.observation.obs_size(cfg.env.n_debris),
+        cfg.env.n_debris + 1,
+    );
     let gamma = cfg.ppo.gamma as f32;
     let mut data = Dataset::default();
     let mut logs = Vec::new();

@@ -15,9 +15,10 @@
 
 use burn::nn::Linear;
 
+use crate::env::ObsLayout;
 use crate::ppo::act::tanh_f32;
 use crate::ppo::model::{
-    ActorCritic, Mlp, N_GLOBAL, N_ROW, ObjectwiseActorCritic, sort_rows_host, unsort_logits_host,
+    ActorCritic, Mlp, N_GLOBAL, ObjectwiseActorCritic, sort_rows_host, unsort_logits_host,
 };
 
 /// Output columns per register tile of [`matmul_into`] (two AVX2 vectors).
@@ -298,9 +299,15 @@ pub struct HostNet {
     b: Vec<f32>,
     c: Vec<f32>,
     attn: AttnScratch,
+    layout: ObsLayout,
 }
 
 impl HostNet {
+    /// The observation layout the network reads.
+    pub fn layout(&self) -> ObsLayout {
+        self.layout
+    }
+
     /// Copy `model`'s weights to the host (from any device).
     pub fn new(model: &ActorCritic) -> Self {
         let arch = match model {
@@ -317,6 +324,7 @@ impl HostNet {
             b: Vec::new(),
             c: Vec::new(),
             attn: AttnScratch::default(),
+            layout: model.layout(),
         }
     }
 
@@ -417,7 +425,7 @@ impl HostObjectwise {
         t: &mut Vec<f32>,
         attn: &mut AttnScratch,
     ) -> (&'s [f32], f32) {
-        let k = (x.len() - N_GLOBAL) / N_ROW;
+        let k = (x.len() - N_GLOBAL) / self.row_in.d_in; // the row width
         let global = &x[..N_GLOBAL];
         let h1 = self.station.len();
         self.row_in.forward(&x[N_GLOBAL..], e); // [K, H1]
@@ -482,7 +490,7 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
 
     /// Observations of real missions: resets and random valid steps, the three scenarios.
-    fn observations(n_debris: usize, n: usize) -> Vec<f32> {
+    fn observations(n_debris: usize, n: usize, layout: ObsLayout) -> Vec<f32> {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let mut out = Vec::new();
         for (i, sc) in Scenario::ALL.into_iter().cycle().take(n).enumerate() {
@@ -499,7 +507,7 @@ mod tests {
                 }
                 env.step(valid[rng.random_range(0..valid.len())]);
             }
-            out.extend(env.observation());
+            out.extend(env.observation_as(layout));
         }
         out
     }
@@ -512,7 +520,7 @@ mod tests {
     /// The host pass equals burn's forward (to 1e-5 of the logits' scale) for `model`.
     fn agrees(m: &ActorCritic, n_debris: usize) {
         let batch = 9;
-        let obs = observations(n_debris, batch);
+        let obs = observations(n_debris, batch, m.layout());
         let (bl, bv) = m.forward_host(&obs, batch, &crate::ppo::default_device());
         let mut host = HostNet::new(m);
         let (mut hl, mut hv) = (Vec::new(), Vec::new());
@@ -585,7 +593,16 @@ mod tests {
             attention_blocks: 2,
             ..relu.clone()
         };
-        for (i, cfg) in [mlp, sorted, relu, tanh, attention].iter().enumerate() {
+        let lookahead = PolicyConfig {
+            observation: ObsLayout::Lookahead,
+            ..relu.clone()
+        };
+        let mlp_lookahead = PolicyConfig {
+            observation: ObsLayout::Lookahead,
+            ..PolicyConfig::default()
+        };
+        let all = [mlp, sorted, relu, tanh, attention, lookahead, mlp_lookahead];
+        for (i, cfg) in all.iter().enumerate() {
             for n_debris in [50, 7] {
                 if cfg.kind == PolicyKind::Mlp && n_debris != 50 {
                     continue;

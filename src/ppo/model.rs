@@ -14,6 +14,7 @@ use burn::tensor::{Device, IndexingUpdateOp, Int, Tensor, TensorData, activation
 use nalgebra::DMatrix;
 use rand::Rng;
 
+use crate::env::ObsLayout;
 use crate::ppo::act;
 
 use crate::ppo::config::{Activation, PolicyConfig, PolicyKind, RowOrder};
@@ -139,6 +140,8 @@ pub struct MlpActorCritic {
     n_actions: usize,
     /// Read the debris rows cheapest first ([`RowOrder::Cost`]).
     pub(crate) sort_rows: bool,
+    /// Features per object row of the observation it reads ([`ObsLayout::row_width`]).
+    pub(crate) row: usize,
 }
 
 impl MlpActorCritic {
@@ -273,8 +276,6 @@ fn unsort_debris_logits(logits: Tensor<2>, order: Tensor<2, Int>) -> Tensor<2> {
 pub(crate) const N_GLOBAL: usize = crate::env::N_GLOBAL + crate::env::N_CHASER;
 /// Features per object row.
 pub(crate) const N_ROW: usize = crate::env::N_PER_OBJECT;
-/// Input of the shared object network: the row, the global features and a station flag.
-const OBJ_IN: usize = N_ROW + N_GLOBAL + 1;
 
 /// One shared network scores every object row; the value pools object embeddings.
 ///
@@ -303,6 +304,8 @@ pub struct ObjectwiseActorCritic {
     pub(crate) pi_head: Linear,
     pub(crate) value: Mlp,
     pub(crate) relu: bool,
+    /// Features per object row of the observation it reads ([`ObsLayout::row_width`]).
+    pub(crate) row: usize,
 }
 
 impl ObjectwiseActorCritic {
@@ -316,13 +319,15 @@ impl ObjectwiseActorCritic {
 
     fn new<R: Rng + ?Sized>(cfg: &PolicyConfig, rng: &mut R, device: &Device) -> Self {
         let h1 = cfg.object_hidden[0];
-        // one orthogonal [h1, 27] matrix split into its row, global and flag columns
-        let w = orthogonal(h1, OBJ_IN, std::f64::consts::SQRT_2, rng);
+        let row = cfg.observation.row_width();
+        let obj_in = row + N_GLOBAL + 1;
+        // one orthogonal [h1, row + 15] matrix split into its row, global and flag columns
+        let w = orthogonal(h1, obj_in, std::f64::consts::SQRT_2, rng);
         let cols = |from: usize, n: usize| {
             let mut d = vec![0f32; n * h1];
             for o in 0..h1 {
                 for i in 0..n {
-                    d[i * h1 + o] = w[o * OBJ_IN + from + i] as f32;
+                    d[i * h1 + o] = w[o * obj_in + from + i] as f32;
                 }
             }
             d
@@ -331,10 +336,10 @@ impl ObjectwiseActorCritic {
             weight: Param::from_tensor(Tensor::<2>::from_data(TensorData::new(d, [n, h1]), device)),
             bias: bias.then(|| Param::from_tensor(Tensor::<1>::zeros([h1], device))),
         };
-        let row_in = lin(cols(0, N_ROW), N_ROW, true);
-        let glob_in = lin(cols(N_ROW, N_GLOBAL), N_GLOBAL, false);
+        let row_in = lin(cols(0, row), row, true);
+        let glob_in = lin(cols(row, N_GLOBAL), N_GLOBAL, false);
         let station = Param::from_tensor(Tensor::<1>::from_data(
-            TensorData::new(cols(N_ROW + N_GLOBAL, 1), [h1]),
+            TensorData::new(cols(row + N_GLOBAL, 1), [h1]),
             device,
         ));
         let attention = (0..cfg.attention_blocks)
@@ -372,17 +377,21 @@ impl ObjectwiseActorCritic {
             pi_head,
             value,
             relu: cfg.object_activation == Activation::Relu,
+            row,
         }
     }
 
     /// # Shapes
-    /// obs `[B, 14 + 12·K]` (K objects, any K ≥ 1) → logits `[B, K]`, value `[B]`.
+    /// obs `[B, 14 + R·K]` (K objects, any K ≥ 1; R = 12 features per row, 16 with the
+    /// lookahead layout) → logits `[B, K]`, value `[B]`.
     pub fn forward(&self, obs: Tensor<2>) -> (Tensor<2>, Tensor<1>) {
         let [b, len] = obs.dims();
-        let k = (len - N_GLOBAL) / N_ROW;
+        let k = (len - N_GLOBAL) / self.row;
         let device = obs.device();
         let global = obs.clone().narrow(1, 0, N_GLOBAL); // [B, 14]
-        let rows = obs.narrow(1, N_GLOBAL, k * N_ROW).reshape([b * k, N_ROW]); // [B·K, 12]
+        let rows = obs
+            .narrow(1, N_GLOBAL, k * self.row)
+            .reshape([b * k, self.row]); // [B·K, R]
         let h1 = self.station.dims()[0];
         let r = self.row_in.forward(rows).reshape([b, k, h1]); // [B, K, H1]
         let g = self.glob_in.forward(global.clone()).reshape([b, 1, h1]); // [B, 1, H1]
@@ -412,7 +421,7 @@ impl ObjectwiseActorCritic {
 
     fn macs(&self) -> usize {
         let h1 = self.station.dims()[0];
-        let per_obj = (N_ROW + 1) * h1
+        let per_obj = (self.row + 1) * h1
             + self
                 .trunk
                 .iter()
@@ -443,7 +452,7 @@ impl ActorCritic {
         rng: &mut R,
         device: &Device,
     ) -> crate::Result<Self> {
-        let obs = crate::env::obs_size(n_debris);
+        let obs = cfg.observation.obs_size(n_debris);
         let na = crate::env::n_actions(n_debris);
         match cfg.kind {
             PolicyKind::Mlp => {
@@ -461,6 +470,7 @@ impl ActorCritic {
                     obs_size: obs,
                     n_actions: na,
                     sort_rows: cfg.row_order == RowOrder::Cost,
+                    row: cfg.observation.row_width(),
                 }))
             }
             PolicyKind::Objectwise => Ok(ActorCritic::Objectwise(ObjectwiseActorCritic::new(
@@ -510,20 +520,33 @@ impl ActorCritic {
     pub fn check_debris(&self, n_debris: usize) -> crate::Result<()> {
         match self {
             ActorCritic::Mlp(m) => {
-                let want = crate::env::obs_size(n_debris);
+                let want = self.layout().obs_size(n_debris);
                 if m.obs_size != want {
                     return Err(crate::Error::config(
                         "n_debris",
                         format!(
                             "the MLP policy was built for observations of {} floats ({} debris); this field has {n_debris} debris ({want} floats)",
                             m.obs_size,
-                            (m.obs_size - 14) / 12 - 1
+                            self.layout().objects(m.obs_size).map_or(0, |k| k - 1)
                         ),
                     ));
                 }
                 Ok(())
             }
             ActorCritic::Objectwise(_) => Ok(()),
+        }
+    }
+
+    /// The observation layout this network reads.
+    pub fn layout(&self) -> ObsLayout {
+        let row = match self {
+            ActorCritic::Mlp(m) => m.row,
+            ActorCritic::Objectwise(m) => m.row,
+        };
+        if row == ObsLayout::Lookahead.row_width() {
+            ObsLayout::Lookahead
+        } else {
+            ObsLayout::Spec
         }
     }
 

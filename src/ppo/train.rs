@@ -243,7 +243,8 @@ pub fn evaluate_policy(
                 e
             })
             .collect();
-        let os = envs[0].obs_size();
+        let layout = cfg.policy.observation;
+        let os = envs[0].obs_size_as(layout);
         let na = envs[0].n_actions();
         loop {
             let live: Vec<usize> = (0..episodes).filter(|&i| !envs[i].is_done()).collect();
@@ -252,7 +253,7 @@ pub fn evaluate_policy(
             }
             let mut obs = vec![0.0f32; live.len() * os];
             for (j, &i) in live.iter().enumerate() {
-                envs[i].write_observation(&mut obs[j * os..(j + 1) * os]);
+                envs[i].write_observation_as(layout, &mut obs[j * os..(j + 1) * os]);
             }
             let (logits, _) = forward_cpu(model, &obs, live.len(), device);
             for (j, &i) in live.iter().enumerate() {
@@ -372,7 +373,12 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
     let p = &cfg.ppo;
     let run_dir: PathBuf = cfg.run_dir.clone();
     let mut optim = adam::optimizer(p.adam_eps, cfg.backend);
-    let mut venv = VecEnv::new(&cfg.env, p.n_envs, cfg.seed.wrapping_add(1))?;
+    let mut venv = VecEnv::with_layout(
+        &cfg.env,
+        p.n_envs,
+        cfg.seed.wrapping_add(1),
+        cfg.policy.observation,
+    )?;
     let mut state = TrainerState::fresh(&rng, &venv);
     // held until this call returns: a second trainer on the directory is refused
     let _lock = if opts.dry {
@@ -412,7 +418,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
     let mut buf = RolloutBuffer::new(
         p.n_envs,
         p.n_steps,
-        cfg.env.obs_size(),
+        cfg.policy.observation.obs_size(cfg.env.n_debris),
         cfg.env.n_debris + 1,
     );
     if opts.resume {

@@ -99,13 +99,14 @@ impl NetBatch {
             self.logits.clear();
             return;
         }
+        let layout = self.net.layout();
         let mut os = 0;
         for (r, e) in envs.enumerate() {
             if r == 0 {
-                os = e.obs_size();
+                os = e.obs_size_as(layout);
                 self.obs.resize(b * os, 0.0);
             }
-            e.write_observation(&mut self.obs[r * os..(r + 1) * os]);
+            e.write_observation_as(layout, &mut self.obs[r * os..(r + 1) * os]);
         }
         let obs = &self.obs[..b * os];
         if with_values {

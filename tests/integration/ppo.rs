@@ -397,6 +397,97 @@ fn the_cost_ordered_mlp_learns_greedy_at_once() {
     assert!(steps >= 12 && same * 10 >= steps * 9, "{same} of {steps}");
 }
 
+/// A two-step rule: the valid debris of least greedy-ratio cost now plus three times the least
+/// cost after it (each clipped as the observation clips it); the refuel when no debris is valid.
+struct TwoStep;
+
+impl adr::planner::Planner for TwoStep {
+    fn act(&mut self, env: &AdrEnv) -> Option<usize> {
+        let n = env.n_debris();
+        let ratio = |e: &AdrEnv, k: usize| {
+            let t = e.transfers()[k];
+            (t.dv_km_s / e.dv_rem_km_s().max(1e-6)).clamp(0.0, 2.0)
+                + (t.dt_s / e.t_rem_s().max(1.0)).clamp(0.0, 2.0)
+        };
+        let mut best: Option<(f64, usize)> = None;
+        for a in (0..n).filter(|&a| env.action_masks()[a]) {
+            let mut next = env.clone();
+            next.step(a);
+            // the lookahead row's least cost (f13): the unclipped ratio, clipped to [0, 2]
+            let after = (0..n)
+                .filter(|&j| next.action_masks()[j])
+                .map(|j| {
+                    next.transfers()[j]
+                        .ratio(next.dv_rem_km_s(), next.t_rem_s())
+                        .min(2.0)
+                })
+                .fold(2.0, f64::min);
+            let s = ratio(env, a) + 3.0 * after;
+            if best.is_none_or(|(b, _)| s < b) {
+                best = Some((s, a));
+            }
+        }
+        best.map(|(_, a)| a).or(env.action_masks()[n].then_some(n))
+    }
+}
+
+/// `policy.observation = "lookahead"` shows each row what its action leaves reachable: an
+/// object-wise network taught a rule that weighs the next step's least cost agrees with it
+/// far more often reading the widened rows than the spec's, and the checkpoint acts through
+/// the planner API on the widened observation (its layout read back from the checkpoint).
+#[test]
+fn the_lookahead_rows_let_a_network_learn_a_two_step_rule() {
+    use adr::env::ObsLayout;
+    use adr::planner::FnFactory;
+    let run = |layout| {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = distill_greedy(dir.path(), 4, 48, 40);
+        cfg.policy.kind = adr::ppo::config::PolicyKind::Objectwise;
+        cfg.policy.observation = layout;
+        cfg.distill.as_mut().unwrap().expert = "two-step".into();
+        cfg.distill.as_mut().unwrap().permute_debris = false;
+        let expert = FnFactory::new("two-step", || Box::new(TwoStep));
+        let s = adr::ppo::distill::distill(&cfg, &expert, false, false, None).unwrap();
+        (s.rounds.last().unwrap().agreement, dir)
+    };
+    let (spec, _) = run(ObsLayout::Spec);
+    let (wide, dir) = run(ObsLayout::Lookahead);
+    assert!(wide > spec + 0.1, "lookahead {wide}, spec {spec}");
+    let f = adr::ppo::agent::checkpoint_planner(&dir.path().join("best"), None).unwrap();
+    let mut policy = f.build();
+    let (mut same, mut steps) = (0, 0);
+    for seed in 70..74 {
+        let mut env = AdrEnv::new(tiny(dir.path()).env, seed).unwrap();
+        while let Some(a) = policy.act(&env) {
+            assert!(env.action_masks()[a]);
+            same += usize::from(Some(a) == adr::planner::Planner::act(&mut TwoStep, &env));
+            steps += 1;
+            if env.step(a).terminated {
+                break;
+            }
+        }
+    }
+    assert!(steps >= 12 && same * 10 >= steps * 7, "{same} of {steps}");
+}
+
+/// PPO on the widened observation: the vectorised envs write it, a short run trains and its
+/// checkpoint loads with the layout it was trained on.
+#[test]
+fn ppo_trains_on_the_lookahead_observation() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = tiny(dir.path());
+    cfg.policy.kind = adr::ppo::config::PolicyKind::Objectwise;
+    cfg.policy.observation = adr::env::ObsLayout::Lookahead;
+    cfg.total_steps = 512;
+    let s = train(&cfg, &TrainOptions::default()).unwrap();
+    assert_eq!(s.global_step, 512);
+    let meta = checkpoint::read_meta(&dir.path().join("latest")).unwrap();
+    assert_eq!(meta.obs_size, 14 + 16 * 11);
+    let (m, _) =
+        checkpoint::load_model(&dir.path().join("latest"), &adr::ppo::default_device()).unwrap();
+    assert_eq!(m.layout(), adr::env::ObsLayout::Lookahead);
+}
+
 /// `--init`: PPO starts from a compatible checkpoint's weights (with a fresh or the carried
 /// Adam state); a checkpoint of another shape, or `carried` without an Adam state, is refused.
 #[test]
