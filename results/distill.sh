@@ -16,13 +16,15 @@
 # and an object-wise network with one self-attention block over the objects, from scratch:
 #            configs/objectwise-attention.toml  expert PUCT over the object-wise DR policy
 #                                          (100 simulations), the three missions,  ~50 min
+# and the object-wise network without attention, its trunk twice as wide, from scratch:
+#            configs/objectwise-distilled.toml  the same expert, 24 rounds,     ~25 min
 # (2 cores, each alone; the evaluations take about 5 min.)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --locked
 bin=target/release
 for name in mlp-distilled mlp-distilled-2 mlp-distilled-3 mlp-sorted mlp-sorted-2 \
-    objectwise-attention; do
+    objectwise-attention objectwise-distilled; do
     $bin/adr-train --config configs/$name.toml --quiet --overwrite
     mkdir -p checkpoints/$name
     cp runs/$name/best/{model.bpk,meta.json} runs/$name/metrics.csv checkpoints/$name/
@@ -36,5 +38,12 @@ $bin/adr-eval checkpoints/mlp-sorted-2 checkpoints/mlp-sorted \
     --planners greedy-ratio,rollout --cases 100 --no-plots \
     --best-known results/best_known.csv --out results/distill
 # the object-wise networks acting alone
-$bin/adr-eval checkpoints/objectwise-attention checkpoints/objectwise-randomized \
+$bin/adr-eval checkpoints/objectwise-distilled checkpoints/objectwise-attention \
+    checkpoints/objectwise-randomized \
     --cases 100 --no-plots --best-known results/best_known.csv --out results/distill/objectwise
+# PUCT with the distilled object-wise network as prior and value, beside the same search with
+# the object-wise DR policy (the main table's row, run again here for its seconds)
+od=checkpoints/objectwise-distilled
+ow=checkpoints/objectwise-randomized
+$bin --planners "puct:policy=$od,c=0.5,batch=16,puct:policy=$ow,c=0.5,batch=16" --cases 100 \
+    --no-plots --best-known results/best_known.csv --out results/distill/objectwise-search

@@ -651,3 +651,29 @@ fn distillation_toward_search_visits() {
         "{e}"
     );
 }
+
+/// Every shipped checkpoint (`checkpoints/<name>/`) loads: its weights match the SHA-256 its
+/// meta.json records, its recorded architecture is the one its config rebuilds, and it acts on
+/// a field of its own size.
+#[test]
+fn every_shipped_checkpoint_loads_and_acts() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("checkpoints");
+    let device = adr::ppo::default_device();
+    let mut n = 0;
+    for e in std::fs::read_dir(&root).unwrap() {
+        let dir = e.unwrap().path();
+        if !dir.join("meta.json").exists() {
+            continue;
+        }
+        let (_, meta) = checkpoint::load_model(&dir, &device)
+            .unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+        assert!(meta.architecture.is_some(), "{}", dir.display());
+        let f = adr::ppo::agent::checkpoint_planner(&dir, None).unwrap();
+        let mut env = AdrEnv::new(meta.env.clone(), 5).unwrap();
+        let a = f.build().act(&env).unwrap();
+        assert!(env.action_masks()[a], "{}", dir.display());
+        env.step(a);
+        n += 1;
+    }
+    assert!(n >= 11, "{n} checkpoints");
+}
