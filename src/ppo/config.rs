@@ -616,14 +616,19 @@ mod tests {
         let c = read("[policy]\nkind = \"objectwise\"\nobservation = \"lookahead\"\n").unwrap();
         assert_eq!(c.policy.observation, ObsLayout::Lookahead);
         assert!(c.validate().is_ok());
-        let e = read("[policy]\nobservation = \"wide\"\n").unwrap_err().to_string();
+        let e = read("[policy]\nobservation = \"wide\"\n")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("observation") && e.contains("lookahead"), "{e}");
         let e = read("[policy]\nrow_order = \"cost\"\nobservation = \"lookahead\"\n")
             .unwrap()
             .validate()
             .unwrap_err()
             .to_string();
-        assert!(e.contains("policy.observation") && e.contains("row_order"), "{e}");
+        assert!(
+            e.contains("policy.observation") && e.contains("row_order"),
+            "{e}"
+        );
         // the spec's layout is the default, so configs and checkpoints do not write it
         let text = toml::to_string(&TrainConfig::default()).unwrap();
         assert!(!text.contains("observation"), "{text}");
