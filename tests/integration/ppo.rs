@@ -355,6 +355,29 @@ fn distillation_learns_its_expert() {
     assert!(e.contains("--overwrite"), "{e}");
 }
 
+/// The checkpoint `dir/best` played on four fresh fields of [`tiny`]'s env: (steps where it
+/// took `expert`'s action, steps), every action checked against the mask.
+fn agreement_on_fresh_fields(
+    dir: &std::path::Path,
+    mut expert: impl FnMut(&AdrEnv) -> Option<usize>,
+) -> (usize, usize) {
+    let f = adr::ppo::agent::checkpoint_planner(&dir.join("best"), None).unwrap();
+    let mut policy = f.build();
+    let (mut same, mut steps) = (0, 0);
+    for seed in 70..74 {
+        let mut env = AdrEnv::new(tiny(dir).env, seed).unwrap();
+        while let Some(a) = policy.act(&env) {
+            assert!(env.action_masks()[a]);
+            same += usize::from(Some(a) == expert(&env));
+            steps += 1;
+            if env.step(a).terminated {
+                break;
+            }
+        }
+    }
+    (same, steps)
+}
+
 /// `policy.row_order = "cost"` puts greedy-ratio's choice in the network's first debris slot, so
 /// the same small MLP learns greedy-ratio far faster in that order than in the env's: within two
 /// short rounds it agrees with it on nearly every state, and its actions are those of the env's
@@ -381,19 +404,9 @@ fn the_cost_ordered_mlp_learns_greedy_at_once() {
     );
     // the checkpoint, acting in the env's numbering, takes greedy-ratio's action on the
     // states of its own episodes on fresh fields
-    let f = adr::ppo::agent::checkpoint_planner(&dir.path().join("best"), None).unwrap();
-    let mut policy = f.build();
-    let (mut same, mut steps) = (0, 0);
-    for seed in 70..74 {
-        let mut env = AdrEnv::new(tiny(dir.path()).env, seed).unwrap();
-        while let Some(a) = policy.act(&env) {
-            same += usize::from(Some(a) == adr::baselines::greedy_action(&env, Score::Ratio));
-            steps += 1;
-            if env.step(a).terminated {
-                break;
-            }
-        }
-    }
+    let (same, steps) = agreement_on_fresh_fields(dir.path(), |env| {
+        adr::baselines::greedy_action(env, Score::Ratio)
+    });
     assert!(steps >= 12 && same * 10 >= steps * 9, "{same} of {steps}");
 }
 
@@ -453,20 +466,9 @@ fn the_lookahead_rows_let_a_network_learn_a_two_step_rule() {
     let (spec, _) = run(ObsLayout::Spec);
     let (wide, dir) = run(ObsLayout::Lookahead);
     assert!(wide > spec + 0.1, "lookahead {wide}, spec {spec}");
-    let f = adr::ppo::agent::checkpoint_planner(&dir.path().join("best"), None).unwrap();
-    let mut policy = f.build();
-    let (mut same, mut steps) = (0, 0);
-    for seed in 70..74 {
-        let mut env = AdrEnv::new(tiny(dir.path()).env, seed).unwrap();
-        while let Some(a) = policy.act(&env) {
-            assert!(env.action_masks()[a]);
-            same += usize::from(Some(a) == adr::planner::Planner::act(&mut TwoStep, &env));
-            steps += 1;
-            if env.step(a).terminated {
-                break;
-            }
-        }
-    }
+    let (same, steps) = agreement_on_fresh_fields(dir.path(), |env| {
+        adr::planner::Planner::act(&mut TwoStep, env)
+    });
     assert!(steps >= 12 && same * 10 >= steps * 7, "{same} of {steps}");
 }
 
