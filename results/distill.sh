@@ -41,9 +41,9 @@ $bin/adr-eval checkpoints/mlp-sorted-2 checkpoints/mlp-sorted \
 $bin/adr-eval checkpoints/objectwise-distilled checkpoints/objectwise-attention \
     checkpoints/objectwise-randomized \
     --cases 100 --no-plots --best-known results/best_known.csv --out results/distill/objectwise
-# PUCT with the distilled object-wise network as prior and value, beside the same search with
-# the object-wise DR policy (the main table's row, run again here for its seconds)
+# PUCT and policy-rollout with the distilled object-wise network, beside the same searches with
+# the object-wise DR policy (the main table's rows, run again here for their seconds)
 od=checkpoints/objectwise-distilled
 ow=checkpoints/objectwise-randomized
-$bin --planners "puct:policy=$od,c=0.5,batch=16,puct:policy=$ow,c=0.5,batch=16" --cases 100 \
+$bin --planners "puct:policy=$od,c=0.5,batch=16,puct:policy=$ow,c=0.5,batch=16,policy-rollout:top_k=8,policy=$od,policy-rollout:top_k=8,policy=$ow" --cases 100 \
     --no-plots --best-known results/best_known.csv --out results/distill/objectwise-search
