@@ -64,6 +64,10 @@ class AdrEnv(gym.Env):
         dv_range_km_s, duration_range_days: ranges of the randomisation (default 1-3.5 km/s,
             1-7 days).
         reserve_return: also mask debris whose visit leaves less delta-v than the return bound.
+        observation: the observation layout, ``"spec"`` (spec section 5.5, 14 + 12 (N+1) floats)
+            or ``"lookahead"`` (each object row widened with four features of the state its
+            action leads to, 14 + 16 (N+1) floats: what a checkpoint trained with
+            ``policy.observation = "lookahead"`` reads; ``Policy.observation`` says which).
         seed: seed of the first episode's generator.
     """
 
@@ -79,6 +83,7 @@ class AdrEnv(gym.Env):
         dv_range_km_s: tuple[float, float] | None = None,
         duration_range_days: tuple[float, float] | None = None,
         reserve_return: bool = False,
+        observation: str = "spec",
         seed: int = 0,
         render_mode: str | None = None,
     ):
@@ -93,6 +98,7 @@ class AdrEnv(gym.Env):
             dv_range_km_s=dv_range_km_s,
             duration_range_days=duration_range_days,
             reserve_return=reserve_return,
+            observation=observation,
             seed=seed,
         )
         self.render_mode = render_mode

@@ -46,6 +46,8 @@ class Policy:
         self.meta: dict[str, Any] = json.loads(net.meta_json)
         self.obs_size: int = net.obs_size
         self.n_actions: int = net.n_actions
+        #: the observation layout the network reads: make its env with ``observation=`` this
+        self.observation: str = net.observation
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Policy":

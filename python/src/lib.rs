@@ -20,7 +20,7 @@ use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyRuntimeError, PyValueEr
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use adr::env::{self, AdrEnv, DebrisField, EnvConfig, Mission, Scenario, StepInfo};
+use adr::env::{self, AdrEnv, DebrisField, EnvConfig, Mission, ObsLayout, Scenario, StepInfo};
 use adr::planner::{NetSource, PolicyNet, masked_argmax};
 
 // ---------------------------------------------------------------------------------------------
@@ -65,9 +65,15 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 /// `scenario`, `n_debris`, `randomize`, `dv_max_km_s`, `duration_days`, `dv_range_km_s`,
 /// `duration_range_days`, `reserve_return`. A `None` value keeps the default.
 fn env_config(settings: Option<&Bound<'_, PyDict>>) -> PyResult<EnvConfig> {
+    Ok(env_settings(settings)?.0)
+}
+
+/// [`env_config`] and the observation layout (`observation="spec"` or `"lookahead"`).
+fn env_settings(settings: Option<&Bound<'_, PyDict>>) -> PyResult<(EnvConfig, ObsLayout)> {
     let mut cfg = EnvConfig::default();
+    let mut layout = ObsLayout::Spec;
     let Some(settings) = settings else {
-        return Ok(cfg);
+        return Ok((cfg, layout));
     };
     for (k, v) in settings.iter() {
         let key: String = k.extract()?;
@@ -87,17 +93,30 @@ fn env_config(settings: Option<&Bound<'_, PyDict>>) -> PyResult<EnvConfig> {
             "dv_range_km_s" => cfg.randomization.dv_max_km_s = v.extract().map_err(bad)?,
             "duration_range_days" => cfg.randomization.duration_days = v.extract().map_err(bad)?,
             "reserve_return" => cfg.reserve_return = v.extract().map_err(bad)?,
+            "observation" => {
+                let name: String = v.extract().map_err(bad)?;
+                layout = match name.as_str() {
+                    "spec" => ObsLayout::Spec,
+                    "lookahead" => ObsLayout::Lookahead,
+                    _ => {
+                        return Err(value_err(
+                            "observation",
+                            format!("{name:?} is not a layout: \"spec\" or \"lookahead\""),
+                        ));
+                    }
+                }
+            }
             other => {
                 return Err(pyo3::exceptions::PyTypeError::new_err(format!(
                     "unexpected keyword argument `{other}`; the environment takes scenario, \
                      n_debris, randomize, dv_max_km_s, duration_days, dv_range_km_s, \
-                     duration_range_days, reserve_return"
+                     duration_range_days, reserve_return, observation"
                 )));
             }
         }
     }
     cfg.validate("").map_err(py_err)?;
-    Ok(cfg)
+    Ok((cfg, layout))
 }
 
 /// A field from a `(N, 4)` array of `[altitude_km, inclination_deg, raan_deg, u0_deg]` rows.
@@ -244,6 +263,7 @@ fn action_index(a: i64, n_actions: usize, what: &str) -> PyResult<usize> {
 #[pyclass(module = "adr._adr", name = "Env")]
 struct PyEnv {
     env: Mutex<AdrEnv>,
+    layout: ObsLayout,
     obs_size: usize,
     n_actions: usize,
 }
@@ -255,13 +275,14 @@ impl PyEnv {
     #[new]
     #[pyo3(signature = (seed=0, **settings))]
     fn new(seed: u64, settings: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
-        let cfg = env_config(settings)?;
+        let (cfg, layout) = env_settings(settings)?;
         let mut env = AdrEnv::new(cfg, seed).map_err(py_err)?;
         // a gymnasium env reads every observation, so every step needs the whole transfer
         // table: the fused sweep (bit-identical to the lazy path, as training uses it)
         env.set_eager_transfers(true);
         Ok(PyEnv {
-            obs_size: env.obs_size(),
+            layout,
+            obs_size: env.obs_size_as(layout),
             n_actions: env.n_actions(),
             env: Mutex::new(env),
         })
@@ -299,7 +320,7 @@ impl PyEnv {
             let f = given.unwrap_or_else(|| env.field());
             env.reset_with(&f, mission);
         }
-        Ok(env.observation().to_pyarray(py))
+        Ok(env.observation_as(self.layout).to_pyarray(py))
     }
 
     /// Step with `action` (0..N-1: visit debris k, N: refuel). Returns
@@ -320,7 +341,7 @@ impl PyEnv {
         let a = action_index(action, self.n_actions, "action")?;
         let mut env = lock(&self.env);
         let s = env.step(a);
-        let obs = env.observation().to_pyarray(py);
+        let obs = env.observation_as(self.layout).to_pyarray(py);
         Ok((
             obs,
             s.reward,
@@ -335,9 +356,15 @@ impl PyEnv {
         lock(&self.env).action_masks().to_pyarray(py)
     }
 
-    /// The current observation.
+    /// The current observation (in the env's layout).
     fn observation<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
-        lock(&self.env).observation().to_pyarray(py)
+        lock(&self.env).observation_as(self.layout).to_pyarray(py)
+    }
+
+    /// The observation layout: `"spec"` (spec §5.5) or `"lookahead"`.
+    #[getter]
+    fn layout(&self) -> &'static str {
+        self.layout.name()
     }
 
     /// The current field as an (N, 4) array of `[altitude_km, inclination_deg, raan_deg, u0_deg]`.
@@ -353,7 +380,7 @@ impl PyEnv {
     fn n_debris(&self) -> usize {
         self.n_actions - 1
     }
-    /// Observation length 14 + 12·(N+1).
+    /// Observation length 14 + 12·(N+1) (14 + 16·(N+1) in the lookahead layout).
     #[getter]
     fn obs_size(&self) -> usize {
         self.obs_size
@@ -503,11 +530,11 @@ impl PyVecEnv {
         seed: u64,
         settings: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
-        let cfg = env_config(settings)?;
+        let (cfg, layout) = env_settings(settings)?;
         if n_envs == 0 {
             return Err(value_err("n_envs", "must be at least 1"));
         }
-        let mut vec = env::VecEnv::new(&cfg, n_envs, seed).map_err(py_err)?;
+        let mut vec = env::VecEnv::with_layout(&cfg, n_envs, seed, layout).map_err(py_err)?;
         // stepped one at a time, env i reseeded with seed + i: the gymnasium convention
         for i in 0..n_envs {
             vec.reset_env(i, Some(seed.wrapping_add(i as u64)));
@@ -655,6 +682,7 @@ struct PyPolicy {
     net: Mutex<Box<dyn PolicyNet>>,
     name: String,
     meta_json: String,
+    layout: ObsLayout,
     obs_size: usize,
     n_actions: usize,
 }
@@ -713,8 +741,10 @@ impl PyPolicy {
         let meta = adr::ppo::checkpoint::read_meta(&dir).map_err(py_err)?;
         let source: Arc<dyn NetSource> = adr::ppo::agent::checkpoint_net(&path).map_err(py_err)?;
         let n = meta.env.n_debris;
+        let net = source.instance();
         Ok(PyPolicy {
-            net: Mutex::new(source.instance()),
+            layout: net.layout(),
+            net: Mutex::new(net),
             name: source.name(),
             meta_json: json(&meta).map_err(py_err)?,
             obs_size: meta.obs_size,
@@ -782,6 +812,12 @@ impl PyPolicy {
     #[getter]
     fn obs_size(&self) -> usize {
         self.obs_size
+    }
+    /// The observation layout the network reads (`"spec"` or `"lookahead"`: make its env with
+    /// `observation=` this).
+    #[getter]
+    fn observation(&self) -> &'static str {
+        self.layout.name()
     }
     /// Actions N+1.
     #[getter]

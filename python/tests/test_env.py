@@ -209,3 +209,32 @@ def test_registered_with_gymnasium():
     obs, _ = vec.reset(seed=1)
     env.reset(seed=2)
     np.testing.assert_array_equal(obs[1], env.unwrapped._env.observation())
+
+
+def test_lookahead_observation_widens_the_spec_rows():
+    """``observation="lookahead"``: 14 + 16 (N+1) floats whose spec part is the spec
+    observation of the same state and whose extra features of a masked action are
+    [0, 2, 2, 2]; the same in the vector env; a bad layout is refused by name."""
+    n = 10
+    spec, wide = adr.AdrEnv(n_debris=n), adr.AdrEnv(n_debris=n, observation="lookahead")
+    assert wide.observation_space.shape == (14 + 16 * (n + 1),)
+    o_s, _ = spec.reset(seed=4)
+    o_w, _ = wide.reset(seed=4)
+    for _ in range(4):
+        rows = o_w[14:].reshape(n + 1, 16)
+        assert np.array_equal(o_w[:14], o_s[:14])
+        assert np.array_equal(rows[:, :12].ravel(), o_s[14:])
+        mask = spec.action_masks()
+        assert np.all(rows[~mask, 12:] == np.array([0, 2, 2, 2], dtype=np.float32))
+        # a valid action's successor keeps some debris valid or ends: the count is a fraction
+        assert np.all((rows[mask, 12] >= 0) & (rows[mask, 12] <= 1))
+        a = int(np.flatnonzero(mask)[0])
+        o_s, *_ = spec.step(a)
+        o_w, *_ = wide.step(a)
+    vec = adr.VecEnv(2, seed=4, n_debris=n, observation="lookahead")
+    obs, _ = vec.reset(seed=4)
+    assert obs.shape == (2, 14 + 16 * (n + 1))
+    first, _ = adr.AdrEnv(n_debris=n, observation="lookahead").reset(seed=4)
+    assert np.array_equal(obs[0], first)
+    with pytest.raises(ValueError, match="observation"):
+        adr.AdrEnv(observation="wide")

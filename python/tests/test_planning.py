@@ -108,6 +108,7 @@ def test_policy_acts_like_the_evaluator(ckpt):
 
 def test_policy_batches_and_masks():
     pol = adr.Policy.load(OBJECTWISE)
+    assert pol.observation == "spec"  # the layout its env must be made with
     vec = adr.VecEnv(6, seed=2)
     obs, _ = vec.reset(seed=2)
     masks = vec.action_masks()
