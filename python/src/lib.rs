@@ -94,17 +94,8 @@ fn env_settings(settings: Option<&Bound<'_, PyDict>>) -> PyResult<(EnvConfig, Ob
             "duration_range_days" => cfg.randomization.duration_days = v.extract().map_err(bad)?,
             "reserve_return" => cfg.reserve_return = v.extract().map_err(bad)?,
             "observation" => {
-                let name: String = v.extract().map_err(bad)?;
-                layout = match name.as_str() {
-                    "spec" => ObsLayout::Spec,
-                    "lookahead" => ObsLayout::Lookahead,
-                    _ => {
-                        return Err(value_err(
-                            "observation",
-                            format!("{name:?} is not a layout: \"spec\" or \"lookahead\""),
-                        ));
-                    }
-                }
+                layout = ObsLayout::parse(&v.extract::<String>().map_err(bad)?)
+                    .map_err(|e| value_err("observation", e.to_string()))?
             }
             other => {
                 return Err(pyo3::exceptions::PyTypeError::new_err(format!(

@@ -21,6 +21,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::env::{AdrEnv, N_CHASER, N_GLOBAL, N_PER_OBJECT};
+use crate::error::{Error, Result};
 
 /// Features added to each object row by [`ObsLayout::Lookahead`].
 pub const N_LOOKAHEAD: usize = 4;
@@ -39,6 +40,9 @@ pub enum ObsLayout {
 }
 
 impl ObsLayout {
+    /// Both layouts.
+    pub const ALL: [ObsLayout; 2] = [ObsLayout::Spec, ObsLayout::Lookahead];
+
     /// Features per object row.
     pub const fn row_width(self) -> usize {
         match self {
@@ -59,12 +63,32 @@ impl ObsLayout {
         (body > 0 && body % self.row_width() == 0).then(|| body / self.row_width())
     }
 
+    /// The layout whose rows are `width` features wide.
+    pub fn of_row_width(width: usize) -> Option<Self> {
+        Self::ALL.into_iter().find(|l| l.row_width() == width)
+    }
+
     /// The name written in configs and checkpoints.
     pub fn name(self) -> &'static str {
         match self {
             ObsLayout::Spec => "spec",
             ObsLayout::Lookahead => "lookahead",
         }
+    }
+
+    /// Parse a [`name`](Self::name).
+    ///
+    /// # Errors
+    /// [`Error::UnknownName`] for anything else.
+    pub fn parse(s: &str) -> Result<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|l| l.name() == s.trim())
+            .ok_or_else(|| Error::UnknownName {
+                kind: "observation layout",
+                name: s.trim().to_string(),
+                expected: Self::ALL.map(Self::name).join(", "),
+            })
     }
 }
 
@@ -215,6 +239,22 @@ mod tests {
             }
         }
         assert!(checked[0] > 200 && checked[1] > 50, "{checked:?}");
+    }
+
+    /// Names and row widths map back to their layouts, and they agree with serde's names.
+    #[test]
+    fn layouts_parse_by_name_and_width() {
+        for l in ObsLayout::ALL {
+            assert_eq!(ObsLayout::parse(l.name()).unwrap(), l);
+            assert_eq!(ObsLayout::of_row_width(l.row_width()), Some(l));
+            assert_eq!(
+                serde_json::to_string(&l).unwrap(),
+                format!("\"{}\"", l.name())
+            );
+        }
+        assert_eq!(ObsLayout::of_row_width(13), None);
+        let e = ObsLayout::parse("wide").unwrap_err().to_string();
+        assert!(e.contains("wide") && e.contains("spec, lookahead"), "{e}");
     }
 
     #[test]

@@ -47,7 +47,7 @@ pub const TN_S: f64 = 7.0 * DAY_S;
 
 /// Observation length for `n_debris` debris: 14 + 12·(N+1) (626 for N = 50).
 pub const fn obs_size(n_debris: usize) -> usize {
-    N_GLOBAL + N_CHASER + N_PER_OBJECT * (n_debris + 1)
+    ObsLayout::Spec.obs_size(n_debris)
 }
 
 /// Steps after which an episode of `n_debris` debris is truncated (spec §5.4).

@@ -543,11 +543,7 @@ impl ActorCritic {
             ActorCritic::Mlp(m) => m.row,
             ActorCritic::Objectwise(m) => m.row,
         };
-        if row == ObsLayout::Lookahead.row_width() {
-            ObsLayout::Lookahead
-        } else {
-            ObsLayout::Spec
-        }
+        ObsLayout::of_row_width(row).expect("built from a layout's row width")
     }
 
     /// Shapes of the parameter tensors, in the module's visiting order.
