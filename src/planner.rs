@@ -23,6 +23,14 @@ pub trait Planner: Send {
     fn last_policy(&self) -> Option<Vec<f32>> {
         None
     }
+
+    /// Gumbel MuZero's improved policy at the last decision, for searches that have one:
+    /// softmax(prior logits + σ(completed Q)) over the valid actions (zero on masked ones), the
+    /// prior shifted toward the actions whose searched value is high (Danihelka et al., 2022).
+    /// Learning from search can train toward it (`distill.target = "improved"`).
+    fn last_improved_policy(&self) -> Option<Vec<f32>> {
+        None
+    }
 }
 
 /// Builds one planner per episode; shared across threads.

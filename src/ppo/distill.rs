@@ -74,9 +74,10 @@ pub struct DistillConfig {
     /// `scenarios[k % len]`, the env's randomisation off); empty: every episode on the env
     /// section as configured (its scenario, or its domain randomisation).
     pub scenarios: Vec<Scenario>,
-    /// What the policy is trained toward: `action` (cross-entropy toward the expert's choice)
-    /// or `visits` (toward the search's distribution over actions, PUCT's root visit counts:
-    /// AlphaZero's policy target; needs a `puct` or `gumbel` expert).
+    /// What the policy is trained toward: `action` (cross-entropy toward the expert's choice),
+    /// `visits` (toward the search's distribution over actions, PUCT's root visit counts:
+    /// AlphaZero's policy target) or `improved` (toward Gumbel MuZero's improved policy,
+    /// softmax(prior logits + σ(completed Q))); the last two need a `puct` or `gumbel` expert.
     pub target: DistillTarget,
 }
 
@@ -89,6 +90,23 @@ pub enum DistillTarget {
     Action,
     /// The search's visit distribution ([`Planner::last_policy`]).
     Visits,
+    /// Gumbel MuZero's improved policy, the prior's logits shifted by σ(completed Q)
+    /// ([`Planner::last_improved_policy`]): a target weighted by the searched values, so a
+    /// state where the search found a much better action than the prior's pulls harder than
+    /// a near-tie.
+    Improved,
+}
+
+impl DistillTarget {
+    /// The search's distribution this target trains toward, read from `expert` after a
+    /// decision; `None` for `action` (or a planner without one).
+    fn distribution(self, expert: &dyn Planner) -> Option<Vec<f32>> {
+        match self {
+            DistillTarget::Action => None,
+            DistillTarget::Visits => expert.last_policy(),
+            DistillTarget::Improved => expert.last_improved_policy(),
+        }
+    }
 }
 
 impl Default for DistillConfig {
@@ -327,7 +345,7 @@ fn collect_round(
     device: &burn::tensor::Device,
 ) -> Result<Played> {
     let (n, p_expert) = (dc.episodes, dc.beta.powi(round as i32));
-    let visits = dc.target == DistillTarget::Visits;
+    let soft = dc.target != DistillTarget::Action;
     let layout = model.layout();
     let (os, na) = (layout.obs_size(envs[0].n_debris), envs[0].n_debris + 1);
     let mut eps: Vec<Episode> = (0..n)
@@ -383,8 +401,8 @@ fn collect_round(
                 e.obs.extend_from_slice(o);
                 e.masks.extend_from_slice(e.env.action_masks());
                 e.labels.push(label as i64);
-                if visits {
-                    match e.expert.last_policy() {
+                if soft {
+                    match dc.target.distribution(e.expert.as_ref()) {
                         Some(p) => e.targets.extend_from_slice(&p),
                         None => e.targets.extend((0..na).map(|a| (a == label) as u8 as f32)),
                     }
@@ -540,17 +558,22 @@ pub fn distill(
     for e in &envs {
         expert.check(e)?;
     }
-    if dc.target == DistillTarget::Visits {
+    if dc.target != DistillTarget::Action {
         let mut probe = expert.build();
         let env = AdrEnv::new(envs[0].clone(), 0)?;
         probe.begin_episode(0);
         probe.act(&env);
-        if probe.last_policy().is_none() {
+        if dc.target.distribution(probe.as_ref()).is_none() {
+            let name = match dc.target {
+                DistillTarget::Visits => {
+                    "\"visits\" needs a search that reports a visit distribution"
+                }
+                _ => "\"improved\" needs a search that reports an improved policy",
+            };
             return Err(Error::config(
                 "distill.target",
                 format!(
-                    "\"visits\" needs a search that reports a visit distribution (puct, gumbel); \
-                     {} does not: use target = \"action\"",
+                    "{name} (puct, gumbel); {} does not: use target = \"action\"",
                     expert.label()
                 ),
             ));

@@ -211,6 +211,24 @@ impl Puct {
         p
     }
 
+    /// Gumbel MuZero's improved policy at node `root`: softmax over its edges of
+    /// logit + σ(completed Q), zero on the actions without an edge (masked).
+    fn improved_policy(&self, root: u32) -> Vec<f32> {
+        let node = &self.nodes[root as usize];
+        let sigma = self.sigma_completed(root);
+        let z: Vec<f64> = node
+            .edges
+            .iter()
+            .zip(&sigma)
+            .map(|(e, s)| e.logit + s)
+            .collect();
+        let mut p = vec![0.0f32; node.env.n_actions()];
+        for (e, pi) in node.edges.iter().zip(softmax(&z)) {
+            p[e.action] = pi as f32;
+        }
+        p
+    }
+
     fn value(&self, n: &Node) -> f64 {
         match self.cfg.backup {
             Backup::Max => n.best,
@@ -693,5 +711,9 @@ impl Planner for Puct {
     fn last_policy(&self) -> Option<Vec<f32>> {
         // the nodes stay until the next decision's root is set
         self.decided.map(|(root, a)| self.root_visits(root, a))
+    }
+
+    fn last_improved_policy(&self) -> Option<Vec<f32>> {
+        self.decided.map(|(root, _)| self.improved_policy(root))
     }
 }

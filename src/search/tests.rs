@@ -628,6 +628,47 @@ fn puct_reports_its_root_visits() {
     }
 }
 
+/// PUCT's improved policy (softmax of logit + σ(completed Q)) is a distribution over the valid
+/// actions with mass on every one of them. With a uniform prior (no network) and max backup it
+/// only reorders by searched value, so the action PUCT plays (the best Q) has the largest
+/// probability, and it is sharper than the prior it shifts; planners without one report none.
+#[test]
+fn puct_reports_an_improved_policy_that_favours_the_searched_best() {
+    for (seed, sc) in SCENARIOS.into_iter().enumerate() {
+        let env = env_of(sc, 20, 8 + seed as u64);
+        let n_valid = env.action_masks().iter().filter(|&&m| m).count();
+        assert!(n_valid >= 3, "a field with a choice");
+        for (name, mut p) in planners() {
+            p.begin_episode(1);
+            let a = p.act(&env).unwrap();
+            let improved = p.last_improved_policy();
+            if !name.starts_with("puct") && !name.starts_with("gumbel") {
+                assert!(improved.is_none(), "{name}");
+                continue;
+            }
+            let pi = improved.unwrap_or_else(|| panic!("{name} reports no improved policy"));
+            assert_eq!(pi.len(), env.n_actions(), "{name}");
+            let total: f32 = pi.iter().sum();
+            assert!((total - 1.0).abs() < 1e-5, "{name}: sums to {total}");
+            for (k, &x) in pi.iter().enumerate() {
+                assert_eq!(env.action_masks()[k], x > 0.0, "{name}: action {k} has {x}");
+            }
+            if name == "puct-greedy-noreuse" {
+                let top = pi.iter().copied().fold(0.0f32, f32::max);
+                assert!(
+                    pi[a] >= top - 1e-6,
+                    "{name}: played {a} at {} < {top}",
+                    pi[a]
+                );
+                if sc != Scenario::Nominal {
+                    // (a nominal mission visits all 20 debris from almost any start: ties)
+                    assert!(top > 1.0 / n_valid as f32 + 1e-3, "{name}: still uniform");
+                }
+            }
+        }
+    }
+}
+
 #[test]
 fn local_search_returns_a_valid_plan_never_worse_than_its_start() {
     use crate::search::local::{LocalConfig, improve};

@@ -612,46 +612,52 @@ fn distillation_starts_from_init_and_plays_the_listed_missions() {
     assert!(e.contains("--init") && e.contains("shape"), "{e}");
 }
 
-/// `distill.target = "visits"` trains toward a PUCT search's root visits, and is refused, naming
-/// the field, for an expert that reports none.
+/// `distill.target = "visits"` / `"improved"` trains toward a PUCT search's root visits or its
+/// improved policy, and each is refused, naming the field, for an expert that reports none.
 #[test]
-fn distillation_toward_search_visits() {
+fn distillation_toward_search_distributions() {
     use adr::baselines::{Greedy, Score};
     use adr::planner::FnFactory;
     use adr::ppo::distill::{DistillConfig, DistillTarget};
     use adr::search::{Puct, PuctConfig};
-    let dir = tempfile::tempdir().unwrap();
-    let mut cfg = tiny(dir.path());
-    cfg.eval_episodes = 2;
-    cfg.distill = Some(DistillConfig {
-        expert: "puct".into(),
-        rounds: 2,
-        episodes: 4,
-        epochs: 2,
-        target: DistillTarget::Visits,
-        ..Default::default()
-    });
-    let puct = FnFactory::new("puct", || {
-        Box::new(Puct::new(PuctConfig {
-            simulations: 8,
+    for target in [DistillTarget::Visits, DistillTarget::Improved] {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = tiny(dir.path());
+        cfg.eval_episodes = 2;
+        cfg.distill = Some(DistillConfig {
+            expert: "puct".into(),
+            rounds: 2,
+            episodes: 4,
+            epochs: 2,
+            target,
             ..Default::default()
-        }))
-    });
-    let s = adr::ppo::distill::distill(&cfg, &puct, false, false, None).unwrap();
-    assert_eq!(s.rounds.len(), 2);
-    for r in &s.rounds {
-        // a cross-entropy toward a distribution over at most 11 actions
-        assert!(r.ce_loss.is_finite() && r.ce_loss > 0.0 && r.ce_loss < 11f64.ln() + 0.5);
+        });
+        let puct = FnFactory::new("puct", || {
+            Box::new(Puct::new(PuctConfig {
+                simulations: 8,
+                ..Default::default()
+            }))
+        });
+        let s = adr::ppo::distill::distill(&cfg, &puct, false, false, None).unwrap();
+        assert_eq!(s.rounds.len(), 2);
+        for r in &s.rounds {
+            // a cross-entropy toward a distribution over at most 11 actions
+            assert!(
+                r.ce_loss.is_finite() && r.ce_loss > 0.0 && r.ce_loss < 11f64.ln() + 0.5,
+                "{target:?}: {}",
+                r.ce_loss
+            );
+        }
+        let greedy = FnFactory::new("greedy-ratio", || Box::new(Greedy(Score::Ratio)));
+        let e = adr::ppo::distill::distill(&cfg, &greedy, true, false, None)
+            .err()
+            .unwrap()
+            .to_string();
+        assert!(
+            e.contains("distill.target") && e.contains("greedy-ratio"),
+            "{e}"
+        );
     }
-    let greedy = FnFactory::new("greedy-ratio", || Box::new(Greedy(Score::Ratio)));
-    let e = adr::ppo::distill::distill(&cfg, &greedy, true, false, None)
-        .err()
-        .unwrap()
-        .to_string();
-    assert!(
-        e.contains("distill.target") && e.contains("greedy-ratio"),
-        "{e}"
-    );
 }
 
 /// Every shipped checkpoint (`checkpoints/<name>/`) loads: its weights match the SHA-256 its
