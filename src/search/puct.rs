@@ -211,19 +211,24 @@ impl Puct {
         p
     }
 
-    /// Gumbel MuZero's improved policy at node `root`: softmax over its edges of
-    /// logit + σ(completed Q), zero on the actions without an edge (masked).
-    fn improved_policy(&self, root: u32) -> Vec<f32> {
-        let node = &self.nodes[root as usize];
-        let sigma = self.sigma_completed(root);
-        let z: Vec<f64> = node
+    /// Gumbel MuZero's improved policy at node `id`, per edge: softmax of logit + σ(completed Q).
+    fn improved_edges(&self, id: u32) -> Vec<f64> {
+        let sigma = self.sigma_completed(id);
+        let z: Vec<f64> = self.nodes[id as usize]
             .edges
             .iter()
             .zip(&sigma)
             .map(|(e, s)| e.logit + s)
             .collect();
+        softmax(&z)
+    }
+
+    /// The improved policy at node `root` per action, zero on the actions without an edge
+    /// (masked).
+    fn improved_policy(&self, root: u32) -> Vec<f32> {
+        let node = &self.nodes[root as usize];
         let mut p = vec![0.0f32; node.env.n_actions()];
-        for (e, pi) in node.edges.iter().zip(softmax(&z)) {
+        for (e, pi) in node.edges.iter().zip(self.improved_edges(root)) {
             p[e.action] = pi as f32;
         }
         p
@@ -419,14 +424,7 @@ impl Puct {
 
     fn select_gumbel_interior(&self, id: u32) -> usize {
         let n = &self.nodes[id as usize];
-        let sigma = self.sigma_completed(id);
-        let z: Vec<f64> = n
-            .edges
-            .iter()
-            .zip(&sigma)
-            .map(|(e, s)| e.logit + s)
-            .collect();
-        let pi = softmax(&z);
+        let pi = self.improved_edges(id);
         let sum_n: f64 = n.edges.iter().map(|e| self.edge_visits(e) as f64).sum();
         let mut best = (f64::NEG_INFINITY, 0);
         for (k, e) in n.edges.iter().enumerate() {

@@ -597,6 +597,17 @@ fn plan_cursor_refuses_a_state_off_the_plan() {
     assert_eq!(cursor.next(&off), None, "same step count, another state");
 }
 
+/// `p` is a probability vector over the actions of `mask`, zero on the masked ones.
+fn assert_distribution(name: &str, p: &[f32], mask: &[bool]) {
+    assert_eq!(p.len(), mask.len(), "{name}");
+    let total: f32 = p.iter().sum();
+    assert!((total - 1.0).abs() < 1e-5, "{name}: sums to {total}");
+    for (k, &x) in p.iter().enumerate() {
+        assert!(x >= 0.0, "{name}: {k} has {x}");
+        assert!(mask[k] || x == 0.0, "{name}: mass on masked {k}");
+    }
+}
+
 /// PUCT reports its root visit distribution after each decision: a probability vector over
 /// the actions, zero on masked ones; planners without one report none.
 #[test]
@@ -611,16 +622,7 @@ fn puct_reports_its_root_visits() {
             continue;
         }
         let policy = policy.unwrap_or_else(|| panic!("{name} reports no visits"));
-        assert_eq!(policy.len(), env.n_actions(), "{name}");
-        let total: f32 = policy.iter().sum();
-        assert!((total - 1.0).abs() < 1e-5, "{name}: sums to {total}");
-        for (k, &x) in policy.iter().enumerate() {
-            assert!(x >= 0.0);
-            assert!(
-                env.action_masks()[k] || x == 0.0,
-                "{name}: mass on masked {k}"
-            );
-        }
+        assert_distribution(name, &policy, env.action_masks());
         assert!(
             policy[a] > 0.0,
             "{name}: the played action was never visited"
@@ -647,11 +649,12 @@ fn puct_reports_an_improved_policy_that_favours_the_searched_best() {
                 continue;
             }
             let pi = improved.unwrap_or_else(|| panic!("{name} reports no improved policy"));
-            assert_eq!(pi.len(), env.n_actions(), "{name}");
-            let total: f32 = pi.iter().sum();
-            assert!((total - 1.0).abs() < 1e-5, "{name}: sums to {total}");
+            assert_distribution(name, &pi, env.action_masks());
             for (k, &x) in pi.iter().enumerate() {
-                assert_eq!(env.action_masks()[k], x > 0.0, "{name}: action {k} has {x}");
+                assert!(
+                    !env.action_masks()[k] || x > 0.0,
+                    "{name}: valid {k} has {x}"
+                );
             }
             if name == "puct-greedy-noreuse" {
                 let top = pi.iter().copied().fold(0.0f32, f32::max);
