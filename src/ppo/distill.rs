@@ -79,6 +79,10 @@ pub struct DistillConfig {
     /// AlphaZero's policy target) or `improved` (toward Gumbel MuZero's improved policy,
     /// softmax(prior logits + σ(completed Q))); the last two need a `puct` or `gumbel` expert.
     pub target: DistillTarget,
+    /// Weight in the policy loss of a state where the policy's own choice, when it was
+    /// collected, differed from the expert's label (1: every state alike; above 1 the states
+    /// the policy got wrong count more, as a hard-example weight).
+    pub disagreement_weight: f64,
 }
 
 /// The policy target of a distillation (`distill.target`).
@@ -125,6 +129,7 @@ impl Default for DistillConfig {
             permute_debris: true,
             scenarios: Vec::new(),
             target: DistillTarget::Action,
+            disagreement_weight: 1.0,
         }
     }
 }
@@ -162,6 +167,9 @@ impl DistillConfig {
         if !(self.vf_coef.is_finite() && self.vf_coef >= 0.0) {
             return Err(Error::config(f("vf_coef"), "must be >= 0"));
         }
+        if !(self.disagreement_weight.is_finite() && self.disagreement_weight > 0.0) {
+            return Err(Error::config(f("disagreement_weight"), "must be positive"));
+        }
         Ok(())
     }
 
@@ -191,6 +199,9 @@ struct Dataset {
     masks: Vec<bool>,
     labels: Vec<i64>,
     returns: Vec<f32>,
+    /// Each state's weight in the policy loss (`disagreement_weight` where the policy's own
+    /// choice differed from the label, else 1).
+    weights: Vec<f32>,
     /// The search's distributions `[n, n_actions]` (`target = "visits"`; else empty).
     targets: Vec<f32>,
 }
@@ -214,6 +225,7 @@ impl Dataset {
             self.masks.extend_from_slice(&e.masks);
             self.labels.extend_from_slice(&e.labels);
             self.returns.extend_from_slice(&ret);
+            self.weights.extend_from_slice(&e.weights);
             self.targets.extend_from_slice(&e.targets);
         }
     }
@@ -227,6 +239,7 @@ impl Dataset {
             self.masks.drain(..cut * na);
             self.labels.drain(..cut);
             self.returns.drain(..cut);
+            self.weights.drain(..cut);
             if !self.targets.is_empty() {
                 self.targets.drain(..cut * na);
             }
@@ -317,6 +330,7 @@ struct Episode {
     masks: Vec<bool>,
     labels: Vec<i64>,
     rewards: Vec<f32>,
+    weights: Vec<f32>,
     targets: Vec<f32>,
 }
 
@@ -361,6 +375,7 @@ fn collect_round(
                 masks: Vec::new(),
                 labels: Vec::new(),
                 rewards: Vec::new(),
+                weights: Vec::new(),
                 targets: Vec::new(),
             })
         })
@@ -401,6 +416,11 @@ fn collect_round(
                 e.obs.extend_from_slice(o);
                 e.masks.extend_from_slice(e.env.action_masks());
                 e.labels.push(label as i64);
+                e.weights.push(if own == label {
+                    1.0
+                } else {
+                    dc.disagreement_weight as f32
+                });
                 if soft {
                     match dc.target.distribution(e.expert.as_ref()) {
                         Some(p) => e.targets.extend_from_slice(&p),
@@ -433,7 +453,8 @@ fn collect_round(
 
 /// `epochs` passes of minibatches over `data` (shuffled with `rng`; with `permute_debris`,
 /// every row's debris in a fresh random order): masked cross-entropy toward the label (or the
-/// search's distribution) plus `vf_coef` × the value head's squared error against the return,
+/// search's distribution), each state weighted as `Dataset::weights` says, plus `vf_coef` ×
+/// the value head's squared error against the return,
 /// gradients clipped as PPO's, Adam at learning rate `lr`. Returns the model and the last
 /// epoch's mean cross-entropy and value loss.
 #[allow(clippy::too_many_arguments)]
@@ -468,6 +489,7 @@ fn train_round(
             let mut m = Vec::with_capacity(b * na);
             let mut l = Vec::with_capacity(b);
             let mut r = Vec::with_capacity(b);
+            let mut w = Vec::with_capacity(b);
             let mut t = Vec::with_capacity(if soft { b * na } else { 0 });
             for &i in chunk {
                 let (obs, mask) = (
@@ -495,19 +517,32 @@ fn train_round(
                     }
                 }
                 r.push(data.returns[i]);
+                w.push(data.weights[i]);
             }
             let x = Tensor::<2>::from_data(TensorData::new(o, [b, os]), ad);
             let valid = Tensor::<2, Bool>::from_data(TensorData::new(m, [b, na]), ad);
             let labels = Tensor::<2, Int>::from_data(TensorData::new(l, [b, 1]), ad);
             let ret = Tensor::<1>::from_data(TensorData::new(r, [b]), ad);
+            // each state's share of the policy loss: its weight over the batch's total (with
+            // every weight 1, the plain mean, computed as before)
+            let weighted = dc.disagreement_weight != 1.0;
+            let w_sum: f32 = w.iter().sum();
+            let share = Tensor::<1>::from_data(TensorData::new(w, [b]), ad).div_scalar(w_sum);
+            let average = |per_state: Tensor<1>| {
+                if weighted {
+                    (per_state * share.clone()).sum()
+                } else {
+                    per_state.mean()
+                }
+            };
             let (logits, values) = model.forward(x);
             let lp = masked_log_probs(logits, valid);
             let ce = if soft {
                 // cross-entropy toward the search's distribution
                 let target = Tensor::<2>::from_data(TensorData::new(t, [b, na]), ad);
-                (lp * target).sum_dim(1).mean().neg()
+                average((lp * target).sum_dim(1).flatten::<1>(0, 1)).neg()
             } else {
-                lp.gather(1, labels).flatten::<1>(0, 1).mean().neg()
+                average(lp.gather(1, labels).flatten::<1>(0, 1)).neg()
             };
             let vl = (values - ret).square().mean();
             let total = ce.clone() + vl.clone().mul_scalar(dc.vf_coef as f32);
@@ -709,6 +744,86 @@ mod tests {
             got.iter()
                 .all(|c| !c.randomize && c.n_debris == env.n_debris)
         );
+    }
+
+    /// Every collected state is weighted `disagreement_weight` exactly where the policy's own
+    /// masked argmax on that state's observation differs from the expert's label (in round 0
+    /// the network does not change while it plays), and the weights stay aligned with the
+    /// labels through the dataset's aggregation and trimming; a weight that is not positive
+    /// is refused by name.
+    #[test]
+    fn states_the_policy_got_wrong_carry_the_disagreement_weight() {
+        use crate::baselines::{Greedy, Score};
+        use crate::planner::FnFactory;
+        use crate::ppo::config::PolicyConfig;
+        let env = EnvConfig {
+            n_debris: 8,
+            ..Default::default()
+        };
+        let dc = DistillConfig {
+            episodes: 6,
+            beta: 0.5,
+            disagreement_weight: 4.0,
+            ..Default::default()
+        };
+        let device = crate::ppo::default_device();
+        let policy = PolicyConfig::default();
+        let model =
+            ActorCritic::new(&policy, 8, &mut ChaCha8Rng::seed_from_u64(3), &device).unwrap();
+        let expert = FnFactory::new("greedy-ratio", || Box::new(Greedy(Score::Ratio)));
+        let played = collect_round(
+            &model,
+            &expert,
+            &[env],
+            (&dc, 1),
+            |k| 70 + k as u64,
+            &device,
+        )
+        .unwrap();
+        let os = policy.observation.obs_size(8);
+        let (mut wrong, mut n) = (0, 0);
+        for e in &played.episodes {
+            assert_eq!(e.weights.len(), e.labels.len());
+            let rows = e.labels.len();
+            let (logits, _) = forward_cpu(&model, &e.obs, rows, &device);
+            for i in 0..rows {
+                let own = argmax_row(&logits[i * 9..(i + 1) * 9], &e.masks[i * 9..(i + 1) * 9]);
+                let want = if own as i64 == e.labels[i] { 1.0 } else { 4.0 };
+                assert_eq!(e.weights[i], want, "state {i}");
+                wrong += (want > 1.0) as usize;
+                n += 1;
+            }
+            assert_eq!(e.obs.len(), rows * os);
+        }
+        assert!(
+            wrong > 0 && wrong < n,
+            "{wrong} of {n}: both kinds of state"
+        );
+        let mut data = Dataset::default();
+        data.append(&played, 0.99);
+        let all: Vec<(i64, f32)> = played
+            .episodes
+            .iter()
+            .flat_map(|e| e.labels.iter().copied().zip(e.weights.iter().copied()))
+            .collect();
+        data.keep_last(n - 5, os, 9);
+        let kept: Vec<(i64, f32)> = data
+            .labels
+            .iter()
+            .copied()
+            .zip(data.weights.iter().copied())
+            .collect();
+        assert_eq!(kept, all[5..]);
+        for bad in [0.0, -1.0, f64::NAN] {
+            let e = DistillConfig {
+                disagreement_weight: bad,
+                ..Default::default()
+            }
+            .validate()
+            .unwrap_err()
+            .to_string();
+            assert!(e.contains("distill.disagreement_weight"), "{e}");
+        }
     }
 
     /// A permuted state is the state of the permuted field: stepping debris `perm[j]` in the

@@ -1,0 +1,134 @@
+//! Where a student's disagreements with its search teacher fall, and what they cost.
+//!
+//! On fields of held-out seeds (never the test cases), a teacher search and its prior (the
+//! network whose choices the search refines) act on the same states; the action played is the
+//! teacher's with probability `p`, drawn per state, else the prior's. Each line reports, for one
+//! scenario and one `p`: the mean debris visited; how often teacher and prior agree; and, on the
+//! states where the teacher overrules its prior, how often a student network picks the
+//! teacher's action and how often the prior's (elsewhere: how often it picks their common one).
+//!
+//! A student whose ~12 % of disagreements were scattered at random would score like the mixture
+//! at p ≈ 0.88; one that reproduces the prior's choices exactly where the teacher overrules it
+//! scores like p = 0. `configs/README.md` quotes this run:
+//!
+//! ```text
+//! cargo run --release --example teacher_mixture -- --p 0,0.5,0.88,1
+//! ```
+
+use std::path::PathBuf;
+
+use adr::agents::{Registry, parse_planners};
+use adr::env::{AdrEnv, EnvConfig, Scenario};
+use adr::mcts::MctsConfig;
+use adr::ppo::agent::{checkpoint_net, checkpoint_planner};
+use clap::Parser;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+
+#[derive(Parser)]
+struct Args {
+    /// The teacher, as on `adr-eval --planners` (one planner).
+    #[arg(
+        long,
+        default_value = "puct:policy=checkpoints/objectwise-randomized,c=0.5,batch=16"
+    )]
+    teacher: String,
+    /// The teacher's prior network.
+    #[arg(long, default_value = "checkpoints/objectwise-randomized")]
+    prior: PathBuf,
+    /// The student network.
+    #[arg(long, default_value = "checkpoints/objectwise-distilled")]
+    student: PathBuf,
+    /// Probabilities of playing the teacher's action, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "0,0.5,0.88,1")]
+    p: Vec<f64>,
+    /// Fields per scenario (seeds `seed + k`).
+    #[arg(long, default_value_t = 40)]
+    fields: u64,
+    /// First field seed (held out: the test cases are 1000-1099).
+    #[arg(long, default_value_t = 5000)]
+    seed: u64,
+}
+
+/// One episode's counts.
+#[derive(Default, Clone, Copy)]
+struct Counts {
+    visits: usize,
+    states: usize,
+    /// States where the teacher played its prior's action.
+    agree: usize,
+    /// Of the others (the teacher overrules its prior), where the student picks the teacher's
+    /// action, and where it picks the prior's.
+    student_teacher: usize,
+    student_prior: usize,
+    /// Of the agreeing states, where the student picks the same action.
+    student_both: usize,
+}
+
+fn main() -> adr::Result<()> {
+    let args = Args::parse();
+    let mut registry = Registry::new(MctsConfig::default(), checkpoint_net);
+    // items split at commas, as `adr-eval --planners` splits its argument
+    let items: Vec<&str> = args.teacher.split(',').collect();
+    let specs = parse_planners(&items)?;
+    let [spec] = specs.as_slice() else {
+        return Err(adr::Error::config("--teacher", "name exactly one planner"));
+    };
+    let teacher = registry.build(spec)?;
+    let prior = checkpoint_planner(&args.prior, None)?;
+    let student = checkpoint_planner(&args.student, None)?;
+    for sc in [
+        Scenario::Nominal,
+        Scenario::ReducedTime,
+        Scenario::ReducedFuel,
+    ] {
+        for &p in &args.p {
+            let runs: Vec<Counts> = (0..args.fields)
+                .into_par_iter()
+                .map(|k| {
+                    let seed = args.seed + k;
+                    let mut env = AdrEnv::new(EnvConfig::for_scenario(sc), seed)?;
+                    let (mut t, mut q, mut s) = (teacher.build(), prior.build(), student.build());
+                    for planner in [&mut t, &mut q, &mut s] {
+                        planner.begin_episode(seed);
+                    }
+                    let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(7) + 1);
+                    let mut c = Counts::default();
+                    while !env.is_done() {
+                        let (Some(a_t), Some(a_q), Some(a_s)) =
+                            (t.act(&env), q.act(&env), s.act(&env))
+                        else {
+                            break;
+                        };
+                        c.states += 1;
+                        if a_t == a_q {
+                            c.agree += 1;
+                            c.student_both += (a_s == a_t) as usize;
+                        } else {
+                            c.student_teacher += (a_s == a_t) as usize;
+                            c.student_prior += (a_s == a_q) as usize;
+                        }
+                        env.step(if rng.random::<f64>() < p { a_t } else { a_q });
+                    }
+                    c.visits = env.visited_count();
+                    Ok(c)
+                })
+                .collect::<adr::Result<_>>()?;
+            let sum = |f: fn(&Counts) -> usize| runs.iter().map(f).sum::<usize>() as f64;
+            let overruled = sum(|c| c.states) - sum(|c| c.agree);
+            println!(
+                "{:<8} p = {p:<4} visits {:6.3}  teacher = prior on {:.3} of states | where the \
+                 teacher overrules it ({overruled} states): student = teacher {:.3}, student = \
+                 prior {:.3} | elsewhere student = both {:.3}",
+                sc.name(),
+                sum(|c| c.visits) / runs.len() as f64,
+                sum(|c| c.agree) / sum(|c| c.states),
+                sum(|c| c.student_teacher) / overruled.max(1.0),
+                sum(|c| c.student_prior) / overruled.max(1.0),
+                sum(|c| c.student_both) / sum(|c| c.agree).max(1.0),
+            );
+        }
+    }
+    Ok(())
+}
