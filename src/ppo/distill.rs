@@ -202,7 +202,8 @@ struct Dataset {
     /// Each state's weight in the policy loss (`disagreement_weight` where the policy's own
     /// choice differed from the label, else 1).
     weights: Vec<f32>,
-    /// The search's distributions `[n, n_actions]` (`target = "visits"`; else empty).
+    /// The search's distributions `[n, n_actions]` (`target = "visits"` or `"improved"`; else
+    /// empty).
     targets: Vec<f32>,
 }
 
@@ -259,7 +260,7 @@ pub struct RoundLog {
     /// Fraction of the round's states where the policy's argmax equalled the expert's label
     /// (before this round's training).
     pub agreement: f64,
-    /// Mean cross-entropy of the last epoch.
+    /// Mean cross-entropy of the last epoch (each state weighted as the policy loss weighs it).
     pub ce_loss: f64,
     /// Mean value loss of the last epoch.
     pub value_loss: f64,
