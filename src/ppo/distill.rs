@@ -347,8 +347,9 @@ struct Played {
 }
 
 /// Play round `round`'s `dc.episodes` episodes in lockstep (episode k on `envs[k % len]` with
-/// field seed `seed(k)`): at every state the expert labels its action (and, for
-/// `target = "visits"`, its distribution), and the action played is the expert's with
+/// field seed `seed(k)`): at every state the expert labels its action (and, for a soft
+/// `target`, its distribution), the state gets its loss weight (`disagreement_weight` where the
+/// policy's masked argmax differs from the label), and the action played is the expert's with
 /// probability `dc.beta^round`, else the policy's masked argmax. One batched forward pass of `model`
 /// per step on this thread; the expert's labels and the env steps run on all cores.
 fn collect_round(
