@@ -5,7 +5,11 @@
 //! teacher's with probability `p`, drawn per state, else the prior's. Each line reports, for one
 //! scenario and one `p`: the mean debris visited; how often teacher and prior agree; and, on the
 //! states where the teacher overrules its prior, how often a student network picks the
-//! teacher's action and how often the prior's (elsewhere: how often it picks their common one).
+//! teacher's action and how often the prior's (elsewhere: how often it picks their common one),
+//! and where the teacher's action stands in the prior's own ranking there (its place among the
+//! valid actions by the prior's logits, and the prior's probability of it against that of its
+//! own choice): a teacher that overrules near-ties of its prior and one that overrules
+//! confident choices call for different students.
 //!
 //! A student whose ~12 % of disagreements were scattered at random would score like the mixture
 //! at p ≈ 0.88; one that reproduces the prior's choices exactly where the teacher overrules it
@@ -64,6 +68,12 @@ struct Counts {
     student_prior: usize,
     /// Of the agreeing states, where the student picks the same action.
     student_both: usize,
+    /// Of the overruled states, the teacher's action's place in the prior's ranking
+    /// (index 0: second, 1: third, 2: fourth or lower), and the summed prior probabilities of
+    /// the teacher's action and of the prior's own choice.
+    rank: [usize; 3],
+    p_teacher: f64,
+    p_prior: f64,
 }
 
 fn main() -> adr::Result<()> {
@@ -77,6 +87,7 @@ fn main() -> adr::Result<()> {
     };
     let teacher = registry.build(spec)?;
     let prior = checkpoint_planner(&args.prior, None)?;
+    let prior_net = checkpoint_net(&args.prior)?;
     let student = checkpoint_planner(&args.student, None)?;
     for sc in [
         Scenario::Nominal,
@@ -94,6 +105,9 @@ fn main() -> adr::Result<()> {
                         planner.begin_episode(seed);
                     }
                     let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(7) + 1);
+                    let mut net = prior_net.instance();
+                    let layout = net.layout();
+                    let (mut obs, mut logits, mut values) = (Vec::new(), Vec::new(), Vec::new());
                     let mut c = Counts::default();
                     while !env.is_done() {
                         let (Some(a_t), Some(a_q), Some(a_s)) =
@@ -108,6 +122,20 @@ fn main() -> adr::Result<()> {
                         } else {
                             c.student_teacher += (a_s == a_t) as usize;
                             c.student_prior += (a_s == a_q) as usize;
+                            obs.resize(env.obs_size_as(layout), 0.0);
+                            env.write_observation_as(layout, &mut obs);
+                            net.evaluate(&obs, 1, &mut logits, &mut values);
+                            let mask = env.action_masks();
+                            let above = (0..mask.len())
+                                .filter(|&a| mask[a] && logits[a] > logits[a_t])
+                                .count();
+                            c.rank[above.clamp(1, 3) - 1] += 1;
+                            let z: f64 = (0..mask.len())
+                                .filter(|&a| mask[a])
+                                .map(|a| f64::from(logits[a] - logits[a_q]).exp())
+                                .sum();
+                            c.p_teacher += f64::from(logits[a_t] - logits[a_q]).exp() / z;
+                            c.p_prior += 1.0 / z;
                         }
                         env.step(if rng.random::<f64>() < p { a_t } else { a_q });
                     }
@@ -116,16 +144,24 @@ fn main() -> adr::Result<()> {
                 })
                 .collect::<adr::Result<_>>()?;
             let sum = |f: fn(&Counts) -> usize| runs.iter().map(f).sum::<usize>() as f64;
+            let mean = |f: fn(&Counts) -> f64| runs.iter().map(f).sum::<f64>();
             let overruled = sum(|c| c.states) - sum(|c| c.agree);
             println!(
                 "{:<8} p = {p:<4} visits {:6.3}  teacher = prior on {:.3} of states | where the \
                  teacher overrules it ({overruled} states): student = teacher {:.3}, student = \
-                 prior {:.3} | elsewhere student = both {:.3}",
+                 prior {:.3}; there the teacher's action is the prior's 2nd / 3rd / lower choice \
+                 on {:.2} / {:.2} / {:.2}, at prior probability {:.2} against {:.2} | elsewhere \
+                 student = both {:.3}",
                 sc.name(),
                 sum(|c| c.visits) / runs.len() as f64,
                 sum(|c| c.agree) / sum(|c| c.states),
                 sum(|c| c.student_teacher) / overruled.max(1.0),
                 sum(|c| c.student_prior) / overruled.max(1.0),
+                sum(|c| c.rank[0]) / overruled.max(1.0),
+                sum(|c| c.rank[1]) / overruled.max(1.0),
+                sum(|c| c.rank[2]) / overruled.max(1.0),
+                mean(|c| c.p_teacher) / overruled.max(1.0),
+                mean(|c| c.p_prior) / overruled.max(1.0),
                 sum(|c| c.student_both) / sum(|c| c.agree).max(1.0),
             );
         }
