@@ -24,6 +24,7 @@ use std::path::PathBuf;
 use adr::agents::{Registry, parse_planners};
 use adr::env::{AdrEnv, EnvConfig, Scenario};
 use adr::mcts::MctsConfig;
+use adr::planner::masked_argmax;
 use adr::ppo::agent::{checkpoint_net, checkpoint_planner};
 use clap::Parser;
 use rand::{Rng, SeedableRng};
@@ -86,8 +87,9 @@ fn main() -> adr::Result<()> {
         return Err(adr::Error::config("--teacher", "name exactly one planner"));
     };
     let teacher = registry.build(spec)?;
-    let prior = checkpoint_planner(&args.prior, None)?;
-    let prior_net = checkpoint_net(&args.prior)?;
+    // the prior's action is its masked argmax (as its planner plays), read off the logits it
+    // ranks the teacher's action by
+    let prior = checkpoint_net(&args.prior)?;
     let student = checkpoint_planner(&args.student, None)?;
     for sc in [
         Scenario::Nominal,
@@ -100,18 +102,21 @@ fn main() -> adr::Result<()> {
                 .map(|k| {
                     let seed = args.seed + k;
                     let mut env = AdrEnv::new(EnvConfig::for_scenario(sc), seed)?;
-                    let (mut t, mut q, mut s) = (teacher.build(), prior.build(), student.build());
-                    for planner in [&mut t, &mut q, &mut s] {
-                        planner.begin_episode(seed);
-                    }
+                    let (mut t, mut s) = (teacher.build(), student.build());
+                    t.begin_episode(seed);
+                    s.begin_episode(seed);
                     let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(7) + 1);
-                    let mut net = prior_net.instance();
+                    let mut net = prior.instance();
                     let layout = net.layout();
                     let (mut obs, mut logits, mut values) = (Vec::new(), Vec::new(), Vec::new());
                     let mut c = Counts::default();
                     while !env.is_done() {
+                        obs.resize(env.obs_size_as(layout), 0.0);
+                        env.write_observation_as(layout, &mut obs);
+                        net.evaluate(&obs, 1, &mut logits, &mut values);
+                        let mask = env.action_masks();
                         let (Some(a_t), Some(a_q), Some(a_s)) =
-                            (t.act(&env), q.act(&env), s.act(&env))
+                            (t.act(&env), masked_argmax(&logits, mask), s.act(&env))
                         else {
                             break;
                         };
@@ -122,10 +127,6 @@ fn main() -> adr::Result<()> {
                         } else {
                             c.student_teacher += (a_s == a_t) as usize;
                             c.student_prior += (a_s == a_q) as usize;
-                            obs.resize(env.obs_size_as(layout), 0.0);
-                            env.write_observation_as(layout, &mut obs);
-                            net.evaluate(&obs, 1, &mut logits, &mut values);
-                            let mask = env.action_masks();
                             let above = (0..mask.len())
                                 .filter(|&a| mask[a] && logits[a] > logits[a_t])
                                 .count();

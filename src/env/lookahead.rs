@@ -27,6 +27,8 @@ use crate::error::{Error, Result};
 pub const N_LOOKAHEAD: usize = 4;
 /// A clipped greedy-ratio cost's ceiling, also the value of a missing one.
 const COST_CAP: f64 = 2.0;
+/// The features of an action that is not valid.
+const INVALID: [f32; N_LOOKAHEAD] = [0.0, COST_CAP as f32, COST_CAP as f32, COST_CAP as f32];
 
 /// Which observation a network reads (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -120,8 +122,13 @@ impl AdrEnv {
             let from = head + N_PER_OBJECT * k;
             out.copy_within(from..from + N_PER_OBJECT, head + w * k);
             let extra = &mut out[head + w * k + N_PER_OBJECT..head + w * (k + 1)];
-            next.clone_from(&base);
-            extra.copy_from_slice(&successor_features(&mut next, k, self.action_masks()[k]));
+            extra.copy_from_slice(&if self.action_masks()[k] {
+                // only a valid action's successor is stepped, from a fresh copy of the state
+                next.clone_from(&base);
+                successor_features(&mut next, k)
+            } else {
+                INVALID
+            });
         }
     }
 
@@ -133,11 +140,11 @@ impl AdrEnv {
     }
 }
 
-/// The lookahead features of action `a` from `r`'s state (`r` is left in the state after it).
-fn successor_features(r: &mut crate::env::Replay<'_>, a: usize, valid: bool) -> [f32; N_LOOKAHEAD] {
-    let invalid = [0.0, COST_CAP as f32, COST_CAP as f32, COST_CAP as f32];
-    if !valid || r.step(a).is_none() {
-        return invalid;
+/// The lookahead features of the valid action `a` from `r`'s state (`r` is left in the state
+/// after it).
+fn successor_features(r: &mut crate::env::Replay<'_>, a: usize) -> [f32; N_LOOKAHEAD] {
+    if r.step(a).is_none() {
+        return INVALID;
     }
     let n = r.n_debris();
     let mut least = [COST_CAP; N_LOOKAHEAD - 1];

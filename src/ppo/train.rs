@@ -243,7 +243,7 @@ pub fn evaluate_policy(
                 e
             })
             .collect();
-        let layout = cfg.policy.observation;
+        let layout = model.layout();
         let os = envs[0].obs_size_as(layout);
         let na = envs[0].n_actions();
         loop {
