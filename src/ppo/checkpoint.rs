@@ -473,6 +473,33 @@ mod tests {
     use super::*;
     use rand::SeedableRng;
 
+    /// A fresh network of `policy` (50 debris) saved to `ck` under a temporary directory and
+    /// loaded back: the reloaded one gives the same host outputs on an observation of its
+    /// layout. Returns the directory (kept alive by the caller), the checkpoint and the meta
+    /// read back.
+    fn saved_and_reloaded(policy: &PolicyConfig) -> (tempfile::TempDir, PathBuf, Meta) {
+        let device = crate::ppo::default_device();
+        let env = EnvConfig::default();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let model = ActorCritic::new(policy, env.n_debris, &mut rng, &device).unwrap();
+        assert_eq!(model.layout(), policy.observation);
+        let dir = tempfile::tempdir().unwrap();
+        let ck = dir.path().join("ck");
+        let meta = Meta::new(env.clone(), policy.clone(), 0, None);
+        write_dir(&ck, |d| save_model(d, &model, &meta)).unwrap();
+        let read = read_meta(&ck).unwrap();
+        let (back, _) = load_model(&ck, &device).unwrap();
+        assert_eq!(back.layout(), policy.observation);
+        let obs = crate::env::AdrEnv::new(env, 2)
+            .unwrap()
+            .observation_as(policy.observation);
+        assert_eq!(
+            model.forward_host(&obs, 1, &device),
+            back.forward_host(&obs, 1, &device)
+        );
+        (dir, ck, read)
+    }
+
     /// An object-wise network with attention saves and loads to the same outputs, and its
     /// head count (which changes no shape) is checked on load.
     #[test]
@@ -484,21 +511,8 @@ mod tests {
             attention_heads: 4,
             ..Default::default()
         };
-        let env = EnvConfig::default();
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-        let model = ActorCritic::new(&policy, env.n_debris, &mut rng, &device).unwrap();
-        let dir = tempfile::tempdir().unwrap();
-        let ck = dir.path().join("ck");
-        let meta = Meta::new(env.clone(), policy.clone(), 0, None);
-        write_dir(&ck, |d| save_model(d, &model, &meta)).unwrap();
-        let meta = read_meta(&ck).unwrap();
+        let (_dir, ck, meta) = saved_and_reloaded(&policy);
         assert_eq!(meta.architecture.unwrap().attention, Some([1, 4]));
-        let (back, _) = load_model(&ck, &device).unwrap();
-        let obs = crate::env::AdrEnv::new(env, 2).unwrap().observation();
-        assert_eq!(
-            model.forward_host(&obs, 1, &device),
-            back.forward_host(&obs, 1, &device)
-        );
         // meta.json edited to two heads: the same shapes, refused by name
         let text = std::fs::read_to_string(ck.join("meta.json")).unwrap();
         let from = "\"attention_heads\": 4";
@@ -523,28 +537,11 @@ mod tests {
             observation: ObsLayout::Lookahead,
             ..Default::default()
         };
-        let env = EnvConfig::default();
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-        let model = ActorCritic::new(&policy, env.n_debris, &mut rng, &device).unwrap();
-        assert_eq!(model.layout(), ObsLayout::Lookahead);
-        let dir = tempfile::tempdir().unwrap();
-        let ck = dir.path().join("ck");
-        let meta = Meta::new(env.clone(), policy.clone(), 0, None);
-        assert_eq!(meta.obs_size, 830);
-        write_dir(&ck, |d| save_model(d, &model, &meta)).unwrap();
-        let read = read_meta(&ck).unwrap();
+        let (_dir, ck, read) = saved_and_reloaded(&policy);
+        assert_eq!(read.obs_size, 830);
         assert_eq!(
             read.architecture.unwrap().observation,
             Some(ObsLayout::Lookahead)
-        );
-        let (back, _) = load_model(&ck, &device).unwrap();
-        assert_eq!(back.layout(), ObsLayout::Lookahead);
-        let obs = crate::env::AdrEnv::new(env, 2)
-            .unwrap()
-            .observation_as(ObsLayout::Lookahead);
-        assert_eq!(
-            model.forward_host(&obs, 1, &device),
-            back.forward_host(&obs, 1, &device)
         );
         let text = std::fs::read_to_string(ck.join("meta.json")).unwrap();
         let from = "\"observation\": \"lookahead\"";
