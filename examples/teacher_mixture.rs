@@ -17,6 +17,8 @@
 //!
 //! ```text
 //! cargo run --release --example teacher_mixture -- --p 0,0.5,0.88,1
+//! cargo run --release --example teacher_mixture -- --p 1 \
+//!     --second puct:policy=checkpoints/objectwise-randomized,sims=400,c=0.5,batch=16
 //! ```
 
 use std::path::PathBuf;
@@ -45,6 +47,12 @@ struct Args {
     /// The student network.
     #[arg(long, default_value = "checkpoints/objectwise-distilled")]
     student: PathBuf,
+    /// A second search (one planner, as `--teacher`) asked on the same states: where the
+    /// teacher overrules its prior, how often it makes the same choice. A teacher whose
+    /// exceptions another search (more simulations, another method) does not repeat is partly
+    /// noise no student can learn from the state.
+    #[arg(long)]
+    second: Option<String>,
     /// Probabilities of playing the teacher's action, comma-separated.
     #[arg(long, value_delimiter = ',', default_value = "0,0.5,0.88,1")]
     p: Vec<f64>,
@@ -75,6 +83,11 @@ struct Counts {
     rank: [usize; 3],
     p_teacher: f64,
     p_prior: f64,
+    /// With `--second`: of the overruled states, where the second search picks the teacher's
+    /// action, and where the prior's; of the agreeing ones, where it picks their common one.
+    second_teacher: usize,
+    second_prior: usize,
+    second_both: usize,
 }
 
 fn main() -> adr::Result<()> {
@@ -87,6 +100,17 @@ fn main() -> adr::Result<()> {
         return Err(adr::Error::config("--teacher", "name exactly one planner"));
     };
     let teacher = registry.build(spec)?;
+    let second = match &args.second {
+        Some(text) => {
+            let items: Vec<&str> = text.split(',').collect();
+            let specs = parse_planners(&items)?;
+            let [spec] = specs.as_slice() else {
+                return Err(adr::Error::config("--second", "name exactly one planner"));
+            };
+            Some(registry.build(spec)?)
+        }
+        None => None,
+    };
     // the prior's action is its masked argmax (as its planner plays), read off the logits it
     // ranks the teacher's action by
     let prior = checkpoint_net(&args.prior)?;
@@ -103,8 +127,12 @@ fn main() -> adr::Result<()> {
                     let seed = args.seed + k;
                     let mut env = AdrEnv::new(EnvConfig::for_scenario(sc), seed)?;
                     let (mut t, mut s) = (teacher.build(), student.build());
+                    let mut u = second.as_ref().map(|f| f.build());
                     t.begin_episode(seed);
                     s.begin_episode(seed);
+                    if let Some(u) = u.as_mut() {
+                        u.begin_episode(seed);
+                    }
                     let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(7) + 1);
                     let mut net = prior.instance();
                     let layout = net.layout();
@@ -120,13 +148,17 @@ fn main() -> adr::Result<()> {
                         else {
                             break;
                         };
+                        let a_u = u.as_mut().and_then(|u| u.act(&env));
                         c.states += 1;
                         if a_t == a_q {
                             c.agree += 1;
                             c.student_both += (a_s == a_t) as usize;
+                            c.second_both += (a_u == Some(a_t)) as usize;
                         } else {
                             c.student_teacher += (a_s == a_t) as usize;
                             c.student_prior += (a_s == a_q) as usize;
+                            c.second_teacher += (a_u == Some(a_t)) as usize;
+                            c.second_prior += (a_u == Some(a_q)) as usize;
                             let above = (0..mask.len())
                                 .filter(|&a| mask[a] && logits[a] > logits[a_t])
                                 .count();
@@ -165,6 +197,16 @@ fn main() -> adr::Result<()> {
                 mean(|c| c.p_prior) / overruled.max(1.0),
                 sum(|c| c.student_both) / sum(|c| c.agree).max(1.0),
             );
+            if second.is_some() {
+                println!(
+                    "{:<8} p = {p:<4} second search: where the teacher overrules its prior, \
+                     second = teacher {:.3}, second = prior {:.3}; elsewhere second = both {:.3}",
+                    sc.name(),
+                    sum(|c| c.second_teacher) / overruled.max(1.0),
+                    sum(|c| c.second_prior) / overruled.max(1.0),
+                    sum(|c| c.second_both) / sum(|c| c.agree).max(1.0),
+                );
+            }
         }
     }
     Ok(())
