@@ -11,6 +11,11 @@ ow=checkpoints/objectwise-randomized
 # completions, a beam over network completions and a long PUCT search
 $bin --planners "beam:width=256,top_k=8,beam:policy=$ow,width=32,top_k=4,puct:policy=$ow,sims=4000,c=0.5,batch=16" \
     --scenarios nominal,time,fuel --cases 100 --seed 1000 --out results/best-known-search
+# the table's two-start row with 5 M replayed plans per case instead of 700 000 (about 13-16 s per
+# case, about 40 min on 2 cores shared with builds; run as two runs, kept as two directories)
+long="beam:width=4,top_k=4,policy=$ow,polish=5000000,near=5,greedy_width=8"
+$bin --planners "$long" --scenarios time --cases 100 --seed 1000 --no-plots --out results/best-known-long/time
+$bin --planners "$long" --scenarios nominal,fuel --cases 100 --seed 1000 --no-plots --out results/best-known-long/nominal-fuel
 # the study's comparison, the object-wise policies, MCTS with greedy rollouts, and the search
 # planners (about 14 min on 2 cores with this version)
 $bin $ck --planners mcts,mcts-greedy,greedy-ratio,rollout --planners-file configs/planners.toml \
@@ -24,12 +29,14 @@ $bin --planners "policy-rollout:top_k=8,policy=$m3,policy-rollout:top_k=8,policy
 # reference only ever improves; drop `--include` to rebuild it from these runs alone), improved
 # by a long local search (2 M replayed plans per case, about 5 min on 2 cores, 20 before; each plan
 # replayed and checked), then the tables again with the gap to it
-$bin best-known results results/best-known-search results/distill/search --seed 1000 \
+$bin best-known results results/best-known-search results/distill/search \
+    results/best-known-long/time results/best-known-long/nominal-fuel --seed 1000 \
     --include results/best_known.csv --polish 2000000 --out results/best_known.csv
 for d in results results/best-known-search; do
     $bin merge $d --out $d --best-known results/best_known.csv
 done
-for d in results/distill results/distill/search; do
+for d in results/distill results/distill/search results/distill/objectwise \
+    results/distill/objectwise-search results/best-known-long/time results/best-known-long/nominal-fuel; do
     $bin merge $d --out $d --best-known results/best_known.csv --no-plots
 done
 # one case per scenario with a step trace, for the mission-timeline figures
