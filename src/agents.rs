@@ -63,7 +63,7 @@ pub const PLANNERS: [(&str, &str); 14] = [
     ),
     (
         "puct",
-        "AlphaZero-style search; policy=CHECKPOINT (default: uniform prior, greedy values), sims=100, c=1.25, lambda=0, backup=max|mean, root=puct|gumbel, considered=16, gumbel_scale=1, reuse=true, batch=1, seed=0",
+        "AlphaZero-style search; policy=CHECKPOINT (default: uniform prior, greedy values), sims=100, c=1.25, lambda=0, backup=max|mean, root=puct|gumbel, considered=16, gumbel_scale=1, reuse=true, expand_root=false (every root action evaluated once first), batch=1, seed=0",
     ),
     ("gumbel", "puct with root=gumbel"),
 ];
@@ -541,6 +541,7 @@ impl Registry {
                     c_visit: d.c_visit,
                     c_scale: d.c_scale,
                     reuse: p.flag("reuse", d.reuse)?,
+                    expand_root: p.flag("expand_root", d.expand_root)?,
                     batch: p.count("batch", d.batch, 1)?,
                     seed: p.get("seed", d.seed, "a whole number")?,
                     net: net.clone(),

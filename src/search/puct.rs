@@ -36,6 +36,13 @@
 //! up, each adding a virtual visit along its path so the next one explores
 //! elsewhere, and their k new leaves are evaluated in one network pass.
 //!
+//! With `expand_root`, every root action not yet visited is evaluated once (one
+//! network pass for all of them, each a simulation of the budget) before the
+//! selection rule runs: every root action then has a searched Q, so the
+//! improved policy at the root ranks them all by value (a distillation target),
+//! and with no network and one simulation the search is the one-step lookahead
+//! over greedy completions.
+//!
 //! With `reuse`, the subtree under the played action is kept for the next
 //! decision. Gumbel's Sequential Halving counts only the visits of the current
 //! decision, so a reused subtree keeps its values but not its schedule.
@@ -91,6 +98,11 @@ pub struct PuctConfig {
     pub c_scale: f64,
     /// Keep the played action's subtree.
     pub reuse: bool,
+    /// Before the simulations, evaluate every child of the root not yet visited, in one network
+    /// pass (each one simulation of the budget), so that every root action has a searched Q:
+    /// the improved policy ([`Planner::last_improved_policy`]) then weighs every action by its
+    /// own value instead of the mixed value that stands in for the unvisited ones.
+    pub expand_root: bool,
     /// Leaves evaluated per network pass (PUCT root; virtual visits keep a batch's descents
     /// apart). 1 = one simulation at a time.
     pub batch: usize,
@@ -113,6 +125,7 @@ impl Default for PuctConfig {
             c_visit: 50.0,
             c_scale: 0.1,
             reuse: true,
+            expand_root: false,
             batch: 1,
             seed: 0,
             net: None,
@@ -555,9 +568,35 @@ impl Puct {
         self.last.reused_visits = self.nodes[self.root as usize].visits;
     }
 
+    /// Visit every root child that has no visit yet: their leaves evaluated in one network
+    /// pass, each backed up as one simulation.
+    fn visit_root_children(&mut self) {
+        let root = self.root;
+        let unvisited: Vec<usize> = (0..self.nodes[root as usize].edges.len())
+            .filter(|&k| self.edge_visits(&self.nodes[root as usize].edges[k]) == 0)
+            .collect();
+        let fresh: Vec<u32> = unvisited.into_iter().map(|k| self.child(root, k)).collect();
+        let leaves: Vec<u32> = fresh
+            .iter()
+            .copied()
+            .filter(|&c| !self.nodes[c as usize].expanded)
+            .collect();
+        let values = self.expand_many(&leaves);
+        for c in fresh {
+            let v = leaves
+                .iter()
+                .position(|&l| l == c)
+                .map_or(0.0, |i| values[i]);
+            self.backup(&[root, c], v);
+        }
+    }
+
     fn search(&mut self) -> usize {
         if !self.nodes[self.root as usize].expanded {
             self.simulate(None);
+        }
+        if self.cfg.expand_root {
+            self.visit_root_children();
         }
         let sims = self.cfg.simulations;
         match self.cfg.root {

@@ -673,6 +673,73 @@ fn puct_reports_an_improved_policy_that_favours_the_searched_best() {
 }
 
 #[test]
+fn puct_with_every_root_action_evaluated_is_the_one_step_lookahead() {
+    // without a network the leaf value is the greedy-ratio completion, so one simulation after
+    // the root's expansion plays argmax over the valid actions of reward + greedy return, and
+    // the improved policy (uniform prior: softmax of σ(Q)) ranks the actions as those returns do
+    use crate::baselines::Score;
+    for (seed, sc) in SCENARIOS.into_iter().enumerate() {
+        let env = env_of(sc, 20, 30 + seed as u64);
+        let mask = env.action_masks().to_vec();
+        let q: Vec<Option<f64>> = (0..mask.len())
+            .map(|a| {
+                mask[a].then(|| {
+                    let mut e = env.clone();
+                    let s = e.step(a);
+                    s.reward
+                        + if s.terminated {
+                            0.0
+                        } else {
+                            greedy_return(&e, Score::Ratio)
+                        }
+                })
+            })
+            .collect();
+        let best = q
+            .iter()
+            .flatten()
+            .copied()
+            .fold(f64::NEG_INFINITY, f64::max);
+        let mut p = Puct::new(PuctConfig {
+            simulations: 1,
+            expand_root: true,
+            reuse: false,
+            ..Default::default()
+        });
+        p.begin_episode(1);
+        let a = p.act(&env).unwrap();
+        assert_eq!(q[a], Some(best), "{sc:?}: played {a}");
+        assert_eq!(p.last.simulations, 1 + mask.iter().filter(|&&m| m).count());
+        let pi = p.last_improved_policy().unwrap();
+        assert_distribution("expand_root", &pi, &mask);
+        for x in (0..mask.len()).filter(|&x| mask[x]) {
+            for y in (0..mask.len()).filter(|&y| mask[y]) {
+                let (qx, qy) = (q[x].unwrap(), q[y].unwrap());
+                if qx > qy + 1e-9 {
+                    assert!(
+                        pi[x] > pi[y],
+                        "{sc:?}: Q {qx} > {qy} but π {} <= {}",
+                        pi[x],
+                        pi[y]
+                    );
+                } else if (qx - qy).abs() < 1e-9 {
+                    assert!((pi[x] - pi[y]).abs() < 1e-6, "{sc:?}: equal Q, π differs");
+                }
+            }
+        }
+        // without the expansion, one simulation leaves the root's children unvisited
+        let mut plain = Puct::new(PuctConfig {
+            simulations: 1,
+            reuse: false,
+            ..Default::default()
+        });
+        plain.begin_episode(1);
+        plain.act(&env).unwrap();
+        assert_eq!(plain.last.simulations, 1);
+    }
+}
+
+#[test]
 fn local_search_returns_a_valid_plan_never_worse_than_its_start() {
     use crate::search::local::{LocalConfig, improve};
     let (mut bounded, mut evals) = (0, 0);
