@@ -26,7 +26,7 @@ use std::path::PathBuf;
 use adr::agents::{Registry, parse_planners};
 use adr::env::{AdrEnv, EnvConfig, Scenario};
 use adr::mcts::MctsConfig;
-use adr::planner::masked_argmax;
+use adr::planner::{PlannerFactory, masked_argmax};
 use adr::ppo::agent::{checkpoint_net, checkpoint_planner};
 use clap::Parser;
 use rand::{Rng, SeedableRng};
@@ -90,27 +90,30 @@ struct Counts {
     second_both: usize,
 }
 
+/// The one planner that the value of `flag` names, its items split at commas as
+/// `adr-eval --planners` splits its argument.
+fn one_planner(
+    registry: &mut Registry,
+    flag: &str,
+    text: &str,
+) -> adr::Result<Box<dyn PlannerFactory>> {
+    let items: Vec<&str> = text.split(',').collect();
+    let specs = parse_planners(&items)?;
+    let [spec] = specs.as_slice() else {
+        return Err(adr::Error::config(flag, "name exactly one planner"));
+    };
+    registry.build(spec)
+}
+
 fn main() -> adr::Result<()> {
     let args = Args::parse();
     let mut registry = Registry::new(MctsConfig::default(), checkpoint_net);
-    // items split at commas, as `adr-eval --planners` splits its argument
-    let items: Vec<&str> = args.teacher.split(',').collect();
-    let specs = parse_planners(&items)?;
-    let [spec] = specs.as_slice() else {
-        return Err(adr::Error::config("--teacher", "name exactly one planner"));
-    };
-    let teacher = registry.build(spec)?;
-    let second = match &args.second {
-        Some(text) => {
-            let items: Vec<&str> = text.split(',').collect();
-            let specs = parse_planners(&items)?;
-            let [spec] = specs.as_slice() else {
-                return Err(adr::Error::config("--second", "name exactly one planner"));
-            };
-            Some(registry.build(spec)?)
-        }
-        None => None,
-    };
+    let teacher = one_planner(&mut registry, "--teacher", &args.teacher)?;
+    let second = args
+        .second
+        .as_deref()
+        .map(|text| one_planner(&mut registry, "--second", text))
+        .transpose()?;
     // the prior's action is its masked argmax (as its planner plays), read off the logits it
     // ranks the teacher's action by
     let prior = checkpoint_net(&args.prior)?;

@@ -575,18 +575,24 @@ impl Puct {
         let unvisited: Vec<usize> = (0..self.nodes[root as usize].edges.len())
             .filter(|&k| self.edge_visits(&self.nodes[root as usize].edges[k]) == 0)
             .collect();
-        let fresh: Vec<u32> = unvisited.into_iter().map(|k| self.child(root, k)).collect();
-        let leaves: Vec<u32> = fresh
-            .iter()
-            .copied()
-            .filter(|&c| !self.nodes[c as usize].expanded)
+        // each child, and whether it is a leaf to evaluate (a terminal child is expanded and
+        // worth 0, as in `simulate`)
+        let fresh: Vec<(u32, bool)> = unvisited
+            .into_iter()
+            .map(|k| {
+                let c = self.child(root, k);
+                (c, !self.nodes[c as usize].expanded)
+            })
             .collect();
-        let values = self.expand_many(&leaves);
-        for c in fresh {
-            let v = leaves
-                .iter()
-                .position(|&l| l == c)
-                .map_or(0.0, |i| values[i]);
+        let leaves: Vec<u32> = fresh.iter().filter(|f| f.1).map(|f| f.0).collect();
+        // one value per leaf, in the leaves' order
+        let mut values = self.expand_many(&leaves).into_iter();
+        for (c, leaf) in fresh {
+            let v = if leaf {
+                values.next().unwrap_or(0.0)
+            } else {
+                0.0
+            };
             self.backup(&[root, c], v);
         }
     }
