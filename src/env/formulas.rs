@@ -428,8 +428,9 @@ impl PairStatics {
 pub(crate) struct OptionStatics {
     /// Constant part of the phase equation.
     pub k: f64,
-    /// r_p < r_t.
-    pub below: bool,
+    /// −1 where r_p < r_t (the coast gains on the target), else +1: the phase equation's
+    /// sign, a factor so that the vectorised loops multiply instead of select.
+    pub sign: f64,
     /// 1/ρ, s/rad.
     pub inv_rho: f64,
     /// 1/n_p, s/rad.
@@ -463,19 +464,12 @@ impl Phase {
     /// `dt_a` / `dt_b` with the sweep's [`wrap`].
     #[inline(always)]
     pub(crate) fn option_cost(&self, s: &OptionStatics, kappa: f64, lim: &Limits) -> OptionCost {
-        let xa = s.k - self.phi_a;
-        let tau_a = wrap(if s.below { -xa } else { xa }) * s.inv_rho;
-        let xb = s.k - self.phi_b;
-        let tau_b = wrap(if s.below { -xb } else { xb }) * s.inv_rho;
-        // both products, then the select: selecting the factor instead compiles to a table
-        // lookup per lane (an extract of the mask) in the vectorised loops
-        let m_np = if s.leg1 {
-            self.m1 * s.inv_np
-        } else {
-            self.m0 * s.inv_np
-        };
-        let d_a = tau_a + s.fixed_t;
-        let d_b = self.w + tau_b + s.fixed_t;
+        let OptionTimes {
+            tau_a,
+            m_np,
+            d_a,
+            d_b,
+        } = self.times(s);
         let ok_a = s.valid & (self.coplanar | (m_np <= tau_a));
         let j_a = if ok_a {
             s.dv_a + kappa * d_a
@@ -496,6 +490,45 @@ impl Phase {
             j_b,
             jf_b: fitting(s.dv_b, d_b, j_b),
             d_b,
+        }
+    }
+}
+
+/// The time terms of one candidate at a [`Phase`] ([`Phase::times`]).
+#[derive(Clone, Copy)]
+pub(crate) struct OptionTimes {
+    /// Mode A's coast to the phase, s (≥ 0).
+    pub tau_a: f64,
+    /// The chaser's time to the node (mode A must reach it within `tau_a`), s; 0 for a
+    /// coplanar pair ([`Phase::new`]).
+    pub m_np: f64,
+    /// Duration of mode A, s.
+    pub d_a: f64,
+    /// Duration of mode B, s.
+    pub d_b: f64,
+}
+
+impl Phase {
+    /// Candidate `s`'s time terms at this phase, branch-free: the one formula behind
+    /// [`option_cost`](Self::option_cost) and the row's fitting kernel, so that they agree to
+    /// the bit.
+    #[inline(always)]
+    pub(crate) fn times(&self, s: &OptionStatics) -> OptionTimes {
+        // × ±1 is the negation (or not) to the bit
+        let tau_a = wrap((s.k - self.phi_a) * s.sign) * s.inv_rho;
+        let tau_b = wrap((s.k - self.phi_b) * s.sign) * s.inv_rho;
+        // both products, then the select: selecting the factor instead compiles to a table
+        // lookup per lane (an extract of the mask) in the vectorised loops
+        let m_np = if s.leg1 {
+            self.m1 * s.inv_np
+        } else {
+            self.m0 * s.inv_np
+        };
+        OptionTimes {
+            tau_a,
+            m_np,
+            d_a: tau_a + s.fixed_t,
+            d_b: self.w + tau_b + s.fixed_t,
         }
     }
 }
@@ -551,6 +584,29 @@ pub(crate) fn count_le(v: &[f64], bar: f64) -> u64 {
         .map(|&x| u64::from(x <= bar))
         .sum();
     c4.iter().sum::<u64>() + rest
+}
+
+/// [`pick`] over a whole fixed-size buffer (+∞ entries at its end change nothing): the usual
+/// case, one entry within the tie tolerance of the least, is read off a bit mask of the
+/// entries there (one compare per entry, in vectors, and no early-exit scan); any other goes
+/// to [`pick`] itself.
+#[inline(always)]
+pub(crate) fn pick_fixed<const W: usize>(v: &[f64; W]) -> usize {
+    const { assert!(W <= 64) };
+    let m = min_of(v);
+    if m == f64::INFINITY {
+        return usize::MAX;
+    }
+    let bar = m + J_TIE_KM_S;
+    let mut mask = 0u64;
+    for (i, &x) in v.iter().enumerate() {
+        mask |= u64::from(x <= bar) << i;
+    }
+    if mask.count_ones() == 1 {
+        mask.trailing_zeros() as usize
+    } else {
+        pick(v)
+    }
 }
 
 /// Index of the option the sequential tie rule chooses among `v` (`usize::MAX` if all are +∞).

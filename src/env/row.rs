@@ -15,7 +15,7 @@ use super::config::Physics;
 use super::formulas::J_TIE_KM_S;
 use super::formulas::{
     LANES, Limits, ObjectStatic, OffsetSoa, OffsetStatic, OptionStatics, PairStatics, Phase,
-    TargetTerms, chaser_phasing_radii, fill_radii, min_of, pick,
+    TargetTerms, chaser_phasing_radii, fill_radii, min_of, pick, pick_fixed,
 };
 use super::transfer::{PlaneMode, return_dv_lower_bound};
 use crate::orbit::{self, CircularOrbit, FrameSoa, NodeAngles, TWO_PI};
@@ -127,8 +127,9 @@ pub struct Row {
 
 /// A row's candidates as columns in one buffer, target-major (all columns of one target, then
 /// the next target's), each target's `C` entries padded with invalid ones to whole AVX2
-/// vectors (`stride` per column). Flags are 0.0 / 1.0 so that the option loop stays
-/// branch-free. One target's columns are one contiguous block (1.3 KB with the default 16
+/// vectors (`stride` per column). Flags are 0.0 / 1.0 and the phase equation's direction a
+/// factor ±1 (0 in padding), so that the option loop stays branch-free; an invalid slot has
+/// infinite Δv ([`RowCols::zeroed`]). One target's columns are one contiguous block (1.3 KB with the default 16
 /// candidates) because a search reads rows in no order and a whole row is larger than L2:
 /// column-major, one evaluation touched ten blocks 8 KB apart.
 #[derive(Clone, Debug)]
@@ -138,25 +139,32 @@ struct RowCols {
 }
 
 impl RowCols {
+    // the columns the fitting kernel reads first, contiguous (1 KB with 16 candidates)
     const K: usize = 0;
-    const BELOW: usize = 1;
+    const SIGN: usize = 1;
     const INV_RHO: usize = 2;
     const INV_NP: usize = 3;
     const LEG1: usize = 4;
-    const VALID: usize = 5;
-    const FIXED_T: usize = 6;
-    const DV_A: usize = 7;
-    const DV_B: usize = 8;
+    const FIXED_T: usize = 5;
+    const DV_A: usize = 6;
+    const DV_B: usize = 7;
+    const VALID: usize = 8;
     const R_P: usize = 9;
     const COLUMNS: usize = 10;
 
-    /// Columns for `targets` targets of `c_n` candidates each, all invalid.
+    /// Columns for `targets` targets of `c_n` candidates each, all invalid: zeros, but an
+    /// infinite Δv in both modes, so that an invalid slot never fits any limits (the fitting
+    /// kernel, [`fitting_costs`], needs no validity test; [`Phase::option_cost`] gives +∞ for
+    /// it either way).
     fn zeroed(targets: usize, c_n: usize) -> Self {
         let stride = c_n.next_multiple_of(LANES);
-        RowCols {
-            stride,
-            data: vec![0.0; Self::COLUMNS * targets * stride],
+        let mut data = vec![0.0; Self::COLUMNS * targets * stride];
+        for (at, v) in data.iter_mut().enumerate() {
+            if matches!((at / stride) % Self::COLUMNS, Self::DV_A | Self::DV_B) {
+                *v = f64::INFINITY;
+            }
         }
+        RowCols { stride, data }
     }
 
     /// Store candidate `i` of target `b`.
@@ -164,7 +172,7 @@ impl RowCols {
         let flag = |b: bool| if b { 1.0 } else { 0.0 };
         for (c, v) in [
             (Self::K, s.k),
-            (Self::BELOW, flag(s.below)),
+            (Self::SIGN, if s.below { -1.0 } else { 1.0 }),
             (Self::INV_RHO, s.inv_rho),
             (Self::INV_NP, s.inv_np),
             (Self::LEG1, flag(s.leg1)),
@@ -200,7 +208,7 @@ impl RowCols {
             r_p: v(Self::R_P),
             valid: v(Self::VALID) > 0.5,
             leg1: v(Self::LEG1) > 0.5,
-            below: v(Self::BELOW) > 0.5,
+            below: v(Self::SIGN) < 0.0,
             k: v(Self::K),
             inv_rho: v(Self::INV_RHO),
             inv_np: v(Self::INV_NP),
@@ -222,7 +230,7 @@ impl RowCols {
 #[derive(Clone, Copy)]
 struct TargetCols<'a> {
     k: &'a [f64],
-    below: &'a [f64],
+    sign: &'a [f64],
     inv_rho: &'a [f64],
     inv_np: &'a [f64],
     leg1: &'a [f64],
@@ -239,7 +247,7 @@ impl<'a> TargetCols<'a> {
         let col = |c: usize| &block[c * stride..c * stride + n];
         TargetCols {
             k: col(RowCols::K),
-            below: col(RowCols::BELOW),
+            sign: col(RowCols::SIGN),
             inv_rho: col(RowCols::INV_RHO),
             inv_np: col(RowCols::INV_NP),
             leg1: col(RowCols::LEG1),
@@ -255,7 +263,7 @@ impl<'a> TargetCols<'a> {
     fn at(&self, i: usize) -> OptionStatics {
         OptionStatics {
             k: self.k[i],
-            below: self.below[i] > 0.5,
+            sign: self.sign[i],
             inv_rho: self.inv_rho[i],
             inv_np: self.inv_np[i],
             leg1: self.leg1[i] > 0.5,
@@ -341,8 +349,13 @@ avx2_or_plain! {
     /// [`RowCols`]): each option's fitting J (+∞ where it does not fit), in a stack buffer of
     /// mode A's slots then mode B's, then the slot the tie rule chooses among them
     /// (`usize::MAX` if none fits) and its duration, or with `exists` only whether one fits
-    /// (slot `0` or `usize::MAX`). The same formula ([`Phase::option_cost`]), so the same choice to the bit
-    /// (tested); without the J and duration stores that only the best-at-all fallback reads.
+    /// (slot `0` or `usize::MAX`). The same time terms as [`Phase::option_cost`]
+    /// ([`Phase::times`]) and the same choice rule ([`pick_fixed`] is [`pick`]), so the same
+    /// choice to the bit (tested, with the default 16 candidates, fewer and more); without
+    /// the J and duration stores that only the best-at-all fallback reads, and without the
+    /// validity tests that the columns make redundant (see the loop). These made a plan
+    /// replay about a fifth faster than `option_cost` itself did (fewer instructions per
+    /// call under callgrind: 370 against 605).
     fn fitting_costs(
         ph: &Phase,
         kappa: f64,
@@ -351,27 +364,66 @@ avx2_or_plain! {
         stride: usize,
         exists: bool,
     ) -> (usize, f64) {
-        let n = stride.min(FIT_STRIDE_MAX);
-        let cols = TargetCols::of_block(block, stride, n);
-        let mut jf = [f64::INFINITY; 2 * FIT_STRIDE_MAX];
-        let (jfa, jfb) = jf[..2 * n].split_at_mut(n);
-        for i in 0..n {
-            let c = ph.option_cost(&cols.at(i), kappa, lim);
-            (jfa[i], jfb[i]) = (c.jf_a, c.jf_b);
+        // the default 16 candidates with every offset a constant (no bounds checks left)
+        if stride == FIT_STRIDE_MAX {
+            fitting_kernel(ph, kappa, lim, block, FIT_STRIDE_MAX, exists)
+        } else {
+            fitting_kernel(ph, kappa, lim, block, stride, exists)
         }
-        let jf = &jf[..2 * n];
-        if exists {
-            return (if min_of(jf) < f64::INFINITY { 0 } else { usize::MAX }, 0.0);
-        }
-        let slot = pick(jf);
-        if slot == usize::MAX {
-            return (slot, 0.0);
-        }
-        // the chosen option's duration, by the same formula, for that option alone
-        let i = if slot < n { slot } else { slot - n };
-        let c = ph.option_cost(&cols.at(i), kappa, lim);
-        (slot, if slot < n { c.d_a } else { c.d_b })
     }
+}
+
+/// [`fitting_costs`]' body, inlined into both of its calls (one with a constant stride).
+#[inline(always)]
+fn fitting_kernel(
+    ph: &Phase,
+    kappa: f64,
+    lim: &Limits,
+    block: &[f64],
+    stride: usize,
+    exists: bool,
+) -> (usize, f64) {
+    let n = stride.min(FIT_STRIDE_MAX);
+    let block = &block[..RowCols::COLUMNS * stride];
+    let cols = TargetCols::of_block(block, stride, n);
+    let mut jf = [f64::INFINITY; 2 * FIT_STRIDE_MAX];
+    let (jfa, jfb) = jf[..2 * n].split_at_mut(n);
+    for i in 0..n {
+        let s = cols.at(i);
+        let t = ph.times(&s);
+        // `option_cost`'s fitting J with its two validity tests folded away: an invalid
+        // slot has infinite Δv (`RowCols::zeroed`), so it fails the Δv limit, and a
+        // coplanar pair's node time is 0 (`Phase::new`), never more than the coast (≥ 0)
+        let fa = (t.m_np <= t.tau_a) & lim.fits(s.dv_a, t.d_a);
+        jfa[i] = if fa {
+            s.dv_a + kappa * t.d_a
+        } else {
+            f64::INFINITY
+        };
+        jfb[i] = if lim.fits(s.dv_b, t.d_b) {
+            s.dv_b + kappa * t.d_b
+        } else {
+            f64::INFINITY
+        };
+    }
+    // the whole buffer: its entries past 2n are +∞
+    if exists {
+        return (
+            if min_of(&jf) < f64::INFINITY {
+                0
+            } else {
+                usize::MAX
+            },
+            0.0,
+        );
+    }
+    let slot = pick_fixed(&jf);
+    if slot == usize::MAX {
+        return (slot, 0.0);
+    }
+    // the chosen option's duration, by the same formula, for that option alone
+    let t = ph.times(&cols.at(if slot < n { slot } else { slot - n }));
+    (slot, if slot < n { t.d_a } else { t.d_b })
 }
 
 /// What [`option_costs`] is asked for.
@@ -932,7 +984,13 @@ mod tests {
             ..Default::default()
         };
         assert!(wide.physics().n_candidates() > FIT_STRIDE_MAX);
-        for cfg in [EnvConfig::default(), wide] {
+        // fewer candidates than the fitting kernel's constant-stride path (10: stride 12)
+        let narrow = EnvConfig {
+            coe_offsets_km: vec![10.0, 30.0, 50.0, 75.0],
+            ..Default::default()
+        };
+        assert!(narrow.physics().n_candidates().next_multiple_of(LANES) < FIT_STRIDE_MAX);
+        for cfg in [EnvConfig::default(), wide, narrow] {
             choice_equals_the_scalar_loops(&cfg);
         }
     }

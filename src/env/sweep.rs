@@ -131,7 +131,7 @@ avx2_or_plain! {
             let c = ph.option_cost(
                 &OptionStatics {
                     k,
-                    below: below[i] > 0.5,
+                    sign: if below[i] > 0.5 { -1.0 } else { 1.0 },
                     inv_rho: inv_rho[i],
                     inv_np: inv_np[i],
                     leg1,
