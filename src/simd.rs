@@ -13,17 +13,23 @@ static MODE: AtomicU8 = AtomicU8::new(0);
 pub const ENV_VAR: &str = "ADR_SIMD";
 
 /// Whether the plain build is forced (by [`ENV_VAR`] or [`force_plain`]).
-#[inline]
+#[inline(always)]
 pub fn plain_forced() -> bool {
     match MODE.load(Ordering::Relaxed) {
         1 => false,
         2 => true,
-        _ => {
-            let plain = std::env::var(ENV_VAR).is_ok_and(|v| v.eq_ignore_ascii_case("plain"));
-            MODE.store(if plain { 2 } else { 1 }, Ordering::Relaxed);
-            plain
-        }
+        _ => decide(),
     }
+}
+
+/// The first call's decision, from [`ENV_VAR`] (out of line: the hot loops inline only the
+/// load above).
+#[cold]
+#[inline(never)]
+fn decide() -> bool {
+    let plain = std::env::var(ENV_VAR).is_ok_and(|v| v.eq_ignore_ascii_case("plain"));
+    MODE.store(if plain { 2 } else { 1 }, Ordering::Relaxed);
+    plain
 }
 
 /// Force (or stop forcing) the plain build of every AVX2 loop, process-wide. Both builds give
@@ -65,7 +71,14 @@ macro_rules! avx2_or_plain {
                     return unsafe { avx2($($arg),*) };
                 }
             }
-            body($($arg),*)
+            // out of line, so that the dispatch itself stays a few instructions (inlined
+            // here, the plain build's frame was set up on every call, AVX2 or not)
+            #[inline(never)]
+            #[allow(clippy::too_many_arguments)]
+            fn plain($($arg: $ty),*) $(-> $ret)? {
+                body($($arg),*)
+            }
+            plain($($arg),*)
         }
     };
 }
