@@ -23,9 +23,10 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Cmd {
-    /// Combine the outputs of `--shard` runs into one table, CSV, JSON and plots.
+    /// Combine the outputs of `--shard` runs, or of whole runs of different scenarios, into one
+    /// table, CSV, JSON and plots.
     Merge {
-        /// Output directories of the shards.
+        /// Output directories of the shards (or of runs split by scenario).
         #[arg(required = true)]
         dirs: Vec<PathBuf>,
         /// Where to write the merged outputs.

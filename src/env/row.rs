@@ -129,9 +129,9 @@ pub struct Row {
 /// the next target's), each target's `C` entries padded with invalid ones to whole AVX2
 /// vectors (`stride` per column). Flags are 0.0 / 1.0 and the phase equation's direction a
 /// factor ±1 (0 in padding), so that the option loop stays branch-free; an invalid slot has
-/// infinite Δv ([`RowCols::zeroed`]). One target's columns are one contiguous block (1.3 KB with the default 16
-/// candidates) because a search reads rows in no order and a whole row is larger than L2:
-/// column-major, one evaluation touched ten blocks 8 KB apart.
+/// infinite Δv ([`RowCols::zeroed`]). One target's columns are one contiguous block (1.3 KB
+/// with the default 16 candidates) because a search reads rows in no order and a whole row
+/// is larger than L2: column-major, one evaluation touched ten blocks 8 KB apart.
 #[derive(Clone, Debug)]
 struct RowCols {
     stride: usize,

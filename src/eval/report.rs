@@ -322,19 +322,27 @@ pub struct RunRecord {
 }
 
 /// Check that the runs in `dirs` (each with its record) are the shards of one run: all records
-/// present and equal but for `shard`, every shard `0..N` given exactly once. A single whole run
-/// (or an older output without a record) passes as it is. Returns the merged record (no
-/// `shard`), if any.
+/// present and equal but for `shard`, every shard `0..N` given exactly once; or whole runs
+/// that split one run by scenario (`--scenarios time` and `--scenarios nominal,fuel`): equal
+/// but for their scenarios, which no two share. A single whole run (or an older output
+/// without a record) passes as it is. Returns the merged record (no `shard`; the scenarios in
+/// the order given), if any.
 ///
 /// # Errors
-/// [`Error::Other`] naming the directories and the field that disagrees, a shard given twice
-/// or the shards missing.
+/// [`Error::Other`] naming the directories and the field that disagrees, a shard given twice,
+/// the shards missing, or a scenario in two whole runs.
 pub fn check_shards(dirs: &[(PathBuf, Option<RunRecord>)]) -> Result<Option<RunRecord>> {
     let err = |m: String| Err(Error::Other(m));
     match dirs {
         [] => return err("no shard directories given".into()),
         [(_, r)] if r.as_ref().is_none_or(|r| r.shard.is_none()) => return Ok(r.clone()),
         _ => {}
+    }
+    if dirs
+        .iter()
+        .all(|(_, r)| r.as_ref().is_some_and(|r| r.shard.is_none()))
+    {
+        return by_scenario(dirs);
     }
     let mut recs = Vec::new();
     for (d, r) in dirs {
@@ -351,32 +359,7 @@ pub fn check_shards(dirs: &[(PathBuf, Option<RunRecord>)]) -> Result<Option<RunR
     }
     let (d0, r0) = recs[0];
     for &(d, r) in &recs[1..] {
-        let differs = [
-            ("version", r0.version.clone(), r.version.clone()),
-            (
-                "planners",
-                format!("{:?}", r0.planners),
-                format!("{:?}", r.planners),
-            ),
-            (
-                "scenarios",
-                format!("{:?}", r0.scenarios),
-                format!("{:?}", r.scenarios),
-            ),
-            ("seed", r0.seed.to_string(), r.seed.to_string()),
-            ("cases", r0.cases.to_string(), r.cases.to_string()),
-            ("debris", r0.debris.to_string(), r.debris.to_string()),
-            ("fields", r0.fields.clone(), r.fields.clone()),
-        ]
-        .into_iter()
-        .find(|(_, a, b)| a != b);
-        if let Some((f, a, b)) = differs {
-            return err(format!(
-                "shards disagree on {f}: {} has {a}, {} has {b}",
-                d0.display(),
-                d.display()
-            ));
-        }
+        disagreement(d0, r0, d, r, true)?;
     }
     let Some([_, n]) = r0.shard else {
         return err(format!(
@@ -418,6 +401,67 @@ pub fn check_shards(dirs: &[(PathBuf, Option<RunRecord>)]) -> Result<Option<RunR
     let mut r = r0.clone();
     r.shard = None;
     Ok(Some(r))
+}
+
+/// The first field but `shard` (and, unless `scenarios`, the scenarios) where the records of
+/// two runs differ, as the error that names it and both directories.
+fn disagreement(d0: &Path, r0: &RunRecord, d: &Path, r: &RunRecord, scenarios: bool) -> Result<()> {
+    let differs = [
+        ("version", r0.version.clone(), r.version.clone()),
+        (
+            "planners",
+            format!("{:?}", r0.planners),
+            format!("{:?}", r.planners),
+        ),
+        (
+            "scenarios",
+            format!("{:?}", r0.scenarios),
+            format!("{:?}", r.scenarios),
+        ),
+        ("seed", r0.seed.to_string(), r.seed.to_string()),
+        ("cases", r0.cases.to_string(), r.cases.to_string()),
+        ("debris", r0.debris.to_string(), r.debris.to_string()),
+        ("fields", r0.fields.clone(), r.fields.clone()),
+    ]
+    .into_iter()
+    .filter(|(f, _, _)| scenarios || *f != "scenarios")
+    .find(|(_, a, b)| a != b);
+    match differs {
+        Some((f, a, b)) => Err(Error::Other(format!(
+            "shards disagree on {f}: {} has {a}, {} has {b}",
+            d0.display(),
+            d.display()
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// [`check_shards`] for whole runs (every record present, none a shard): one run split by
+/// scenario.
+fn by_scenario(dirs: &[(PathBuf, Option<RunRecord>)]) -> Result<Option<RunRecord>> {
+    let recs: Vec<(&PathBuf, &RunRecord)> = dirs
+        .iter()
+        .filter_map(|(d, r)| r.as_ref().map(|r| (d, r)))
+        .collect();
+    let (d0, r0) = recs[0];
+    let mut merged = r0.clone();
+    let mut from: Vec<&PathBuf> = vec![d0; r0.scenarios.len()];
+    for &(d, r) in &recs[1..] {
+        disagreement(d0, r0, d, r, false)?;
+        for s in &r.scenarios {
+            if let Some(i) = merged.scenarios.iter().position(|m| m == s) {
+                return Err(Error::Other(format!(
+                    "{} and {} are whole runs that both have scenario {s}; merge combines the \
+                     shards of one run (--shard I/N) or whole runs of different scenarios",
+                    from[i].display(),
+                    d.display()
+                )));
+            }
+            merged.scenarios.push(s.clone());
+            from.push(d);
+        }
+    }
+    Ok(Some(merged))
 }
 
 /// Write the JSON summary.
@@ -554,6 +598,54 @@ mod tests {
         ]);
         assert!(count.contains("shard count"), "{count}");
         assert!(e(&[(d("a"), Some(rec(Some([0, 2])))), (d("b"), None)]).contains("older"));
-        assert!(e(&[(d("a"), Some(rec(None))), (d("b"), Some(rec(None)))]).contains("whole run"));
+        let both = e(&[(d("a"), Some(rec(None))), (d("b"), Some(rec(None)))]);
+        assert!(
+            both.contains("whole run") && both.contains("scenario nominal"),
+            "{both}"
+        );
+    }
+
+    /// Whole runs of different scenarios are one run split by scenario: merged, with the
+    /// scenarios in the order given; a scenario in two of them, or any other field that
+    /// differs, is an error that names it.
+    #[test]
+    fn whole_runs_of_different_scenarios_merge() {
+        let d = |s: &str| PathBuf::from(s);
+        let with = |sc: &[&str]| {
+            let mut r = rec(None);
+            r.scenarios = sc.iter().map(|s| s.to_string()).collect();
+            r
+        };
+        let ok = check_shards(&[
+            (d("t"), Some(with(&["time"]))),
+            (d("nf"), Some(with(&["nominal", "fuel"]))),
+        ])
+        .unwrap()
+        .unwrap();
+        assert_eq!(ok.scenarios, ["time", "nominal", "fuel"]);
+        assert_eq!(ok.shard, None);
+        assert_eq!((ok.seed, ok.cases), (1000, 10));
+        let e = |v: &[(PathBuf, Option<RunRecord>)]| check_shards(v).unwrap_err().to_string();
+        let twice = e(&[
+            (d("t"), Some(with(&["time"]))),
+            (d("nf"), Some(with(&["nominal", "fuel"]))),
+            (d("f2"), Some(with(&["fuel"]))),
+        ]);
+        assert!(
+            twice.contains("scenario fuel") && twice.contains("nf") && twice.contains("f2"),
+            "{twice}"
+        );
+        let mut other = with(&["fuel"]);
+        other.cases = 20;
+        let cases = e(&[(d("t"), Some(with(&["time"]))), (d("f"), Some(other))]);
+        assert!(cases.contains("cases") && cases.contains("20"), "{cases}");
+        // a shard among whole runs is still judged as a shard
+        assert!(
+            e(&[
+                (d("t"), Some(with(&["time"]))),
+                (d("f"), Some(rec(Some([0, 2]))))
+            ])
+            .contains("shard")
+        );
     }
 }

@@ -183,6 +183,36 @@ fn sharded_then_merged_equals_unsharded() {
             .collect::<Vec<_>>()
     );
     assert_eq!(merged, full);
+    // whole runs of one scenario each are that run split by scenario: merged, the same table;
+    // a scenario in two of them is refused by name
+    for (s, out) in [("time", "only-time"), ("fuel", "only-fuel")] {
+        let o = eval_bin()
+            .args(["--planners", "greedy-ratio,rollout", "--scenarios", s])
+            .args(["--cases", "5", "--no-plots", "--out"])
+            .arg(d.path().join(out))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let merge = |dirs: &[&str], out: &str| {
+        eval_bin()
+            .arg("merge")
+            .args(dirs.iter().map(|x| d.path().join(x)))
+            .arg("--no-plots")
+            .arg("--out")
+            .arg(d.path().join(out))
+            .output()
+            .unwrap()
+    };
+    let o = merge(&["only-time", "only-fuel"], "by-scenario");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(strip("by-scenario"), full);
+    let o = merge(&["full", "only-fuel"], "refused-2");
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && e.contains("both have scenario fuel"),
+        "{e}"
+    );
 }
 
 #[test]
