@@ -404,7 +404,8 @@ pub fn check_shards(dirs: &[(PathBuf, Option<RunRecord>)]) -> Result<Option<RunR
 }
 
 /// The first field but `shard` (and, unless `scenarios`, the scenarios) where the records of
-/// two runs differ, as the error that names it and both directories.
+/// two runs differ, as the error that names it and both directories (`scenarios`: they are
+/// shards; else whole runs split by scenario).
 fn disagreement(d0: &Path, r0: &RunRecord, d: &Path, r: &RunRecord, scenarios: bool) -> Result<()> {
     let differs = [
         ("version", r0.version.clone(), r.version.clone()),
@@ -428,7 +429,8 @@ fn disagreement(d0: &Path, r0: &RunRecord, d: &Path, r: &RunRecord, scenarios: b
     .find(|(_, a, b)| a != b);
     match differs {
         Some((f, a, b)) => Err(Error::Other(format!(
-            "shards disagree on {f}: {} has {a}, {} has {b}",
+            "{} disagree on {f}: {} has {a}, {} has {b}",
+            if scenarios { "shards" } else { "runs" },
             d0.display(),
             d.display()
         ))),
@@ -638,7 +640,10 @@ mod tests {
         let mut other = with(&["fuel"]);
         other.cases = 20;
         let cases = e(&[(d("t"), Some(with(&["time"]))), (d("f"), Some(other))]);
-        assert!(cases.contains("cases") && cases.contains("20"), "{cases}");
+        assert!(
+            cases.contains("runs disagree on cases") && cases.contains("20"),
+            "{cases}"
+        );
         // a shard among whole runs is still judged as a shard
         assert!(
             e(&[
