@@ -159,10 +159,9 @@ impl RowCols {
     fn zeroed(targets: usize, c_n: usize) -> Self {
         let stride = c_n.next_multiple_of(LANES);
         let mut data = vec![0.0; Self::COLUMNS * targets * stride];
-        for (at, v) in data.iter_mut().enumerate() {
-            if matches!((at / stride) % Self::COLUMNS, Self::DV_A | Self::DV_B) {
-                *v = f64::INFINITY;
-            }
+        for block in data.chunks_exact_mut(Self::COLUMNS * stride) {
+            block[Self::DV_A * stride..(Self::DV_A + 1) * stride].fill(f64::INFINITY);
+            block[Self::DV_B * stride..(Self::DV_B + 1) * stride].fill(f64::INFINITY);
         }
         RowCols { stride, data }
     }
