@@ -335,9 +335,34 @@ struct Episode {
     targets: Vec<f32>,
 }
 
+impl Episode {
+    /// The episode's labelled data, its env and expert dropped (their memory freed: a chunk's
+    /// search trees need not outlive it).
+    fn data_only(self) -> EpisodeData {
+        EpisodeData {
+            obs: self.obs,
+            masks: self.masks,
+            labels: self.labels,
+            rewards: self.rewards,
+            weights: self.weights,
+            targets: self.targets,
+        }
+    }
+}
+
+/// A played episode's labelled states.
+struct EpisodeData {
+    obs: Vec<f32>,
+    masks: Vec<bool>,
+    labels: Vec<i64>,
+    rewards: Vec<f32>,
+    weights: Vec<f32>,
+    targets: Vec<f32>,
+}
+
 /// A round's played episodes and their figures.
 struct Played {
-    episodes: Vec<Episode>,
+    episodes: Vec<EpisodeData>,
     /// States the expert labelled.
     labelled: usize,
     /// Fraction of those where the policy's argmax equalled the label.
@@ -346,12 +371,15 @@ struct Played {
     visits_mean: f64,
 }
 
-/// Play round `round`'s `dc.episodes` episodes in lockstep (episode k on `envs[k % len]` with
-/// field seed `seed(k)`): at every state the expert labels its action (and, for a soft
-/// `target`, its distribution), the state gets its loss weight (`disagreement_weight` where the
-/// policy's masked argmax differs from the label), and the action played is the expert's with
-/// probability `dc.beta^round`, else the policy's masked argmax. One batched forward pass of `model`
-/// per step on this thread; the expert's labels and the env steps run on all cores.
+/// Episodes played in lockstep at most: a round of more is played in chunks of this many, one
+/// after the other. Each live episode holds its env and its expert (a search planner with its
+/// tree), about 1.5 MB for PUCT over the object-wise network, so a round of 10 000 episodes in
+/// one lockstep held 15 GB before its first label. Rounds of up to this many episodes (every
+/// shipped config) play exactly as before.
+const LOCKSTEP_MAX: usize = 1024;
+
+/// Play round `round`'s `dc.episodes` episodes, in lockstep chunks of at most [`LOCKSTEP_MAX`]
+/// ([`collect_chunk`]), and pool their figures.
 fn collect_round(
     model: &ActorCritic,
     expert: &dyn PlannerFactory,
@@ -360,11 +388,60 @@ fn collect_round(
     seed: impl Fn(usize) -> u64,
     device: &burn::tensor::Device,
 ) -> Result<Played> {
-    let (n, p_expert) = (dc.episodes, dc.beta.powi(round as i32));
+    collect_in_chunks(model, expert, envs, (dc, round), seed, device, LOCKSTEP_MAX)
+}
+
+/// [`collect_round`] with chunks of at most `chunk` episodes.
+fn collect_in_chunks(
+    model: &ActorCritic,
+    expert: &dyn PlannerFactory,
+    envs: &[EnvConfig],
+    (dc, round): (&DistillConfig, usize),
+    seed: impl Fn(usize) -> u64,
+    device: &burn::tensor::Device,
+    chunk: usize,
+) -> Result<Played> {
+    let mut all = Played {
+        episodes: Vec::with_capacity(dc.episodes),
+        labelled: 0,
+        agreement: 0.0,
+        visits_mean: 0.0,
+    };
+    let (mut agree, mut visits) = (0.0, 0.0);
+    for start in (0..dc.episodes).step_by(chunk) {
+        let ks = start..(start + chunk).min(dc.episodes);
+        let len = ks.len() as f64;
+        let p = collect_chunk(model, expert, envs, (dc, round), ks, &seed, device)?;
+        agree += p.agreement * p.labelled as f64;
+        visits += p.visits_mean * len;
+        all.labelled += p.labelled;
+        all.episodes.extend(p.episodes);
+    }
+    all.agreement = agree / all.labelled.max(1) as f64;
+    all.visits_mean = visits / dc.episodes.max(1) as f64;
+    Ok(all)
+}
+
+/// Play episodes `ks` of round `round` in lockstep (episode k on `envs[k % len]` with
+/// field seed `seed(k)`): at every state the expert labels its action (and, for a soft
+/// `target`, its distribution), the state gets its loss weight (`disagreement_weight` where the
+/// policy's masked argmax differs from the label), and the action played is the expert's with
+/// probability `dc.beta^round`, else the policy's masked argmax. One batched forward pass of `model`
+/// per step on this thread; the expert's labels and the env steps run on all cores.
+fn collect_chunk(
+    model: &ActorCritic,
+    expert: &dyn PlannerFactory,
+    envs: &[EnvConfig],
+    (dc, round): (&DistillConfig, usize),
+    ks: std::ops::Range<usize>,
+    seed: &impl Fn(usize) -> u64,
+    device: &burn::tensor::Device,
+) -> Result<Played> {
+    let p_expert = dc.beta.powi(round as i32);
     let soft = dc.target != DistillTarget::Action;
     let layout = model.layout();
     let (os, na) = (layout.obs_size(envs[0].n_debris), envs[0].n_debris + 1);
-    let mut eps: Vec<Episode> = (0..n)
+    let mut eps: Vec<Episode> = ks
         .map(|k| {
             let seed = seed(k);
             let mut planner = expert.build();
@@ -449,7 +526,7 @@ fn collect_round(
         visits_mean: visits / eps.len() as f64,
         agreement: agree as f64 / labelled.max(1) as f64,
         labelled,
-        episodes: eps,
+        episodes: eps.into_iter().map(Episode::data_only).collect(),
     })
 }
 
@@ -746,6 +823,65 @@ mod tests {
             got.iter()
                 .all(|c| !c.randomize && c.n_debris == env.n_debris)
         );
+    }
+
+    /// A round played in lockstep chunks labels the same states as one lockstep over all its
+    /// episodes: the same observations, masks, labels, rewards and pooled figures (the expert
+    /// plays every action, so the states do not depend on the batch a forward pass ran in).
+    #[test]
+    fn a_round_in_chunks_equals_one_lockstep() {
+        use crate::baselines::{Greedy, Score};
+        use crate::planner::FnFactory;
+        use crate::ppo::config::PolicyConfig;
+        let envs = [
+            EnvConfig {
+                n_debris: 8,
+                ..Default::default()
+            },
+            EnvConfig {
+                n_debris: 8,
+                scenario: Scenario::ReducedFuel,
+                ..Default::default()
+            },
+        ];
+        let dc = DistillConfig {
+            episodes: 7,
+            beta: 1.0,
+            ..Default::default()
+        };
+        let device = crate::ppo::default_device();
+        let model = ActorCritic::new(
+            &PolicyConfig::default(),
+            8,
+            &mut ChaCha8Rng::seed_from_u64(5),
+            &device,
+        )
+        .unwrap();
+        let expert = FnFactory::new("greedy-ratio", || Box::new(Greedy(Score::Ratio)));
+        let play = |chunk| {
+            collect_in_chunks(
+                &model,
+                &expert,
+                &envs,
+                (&dc, 0),
+                |k| 90 + k as u64,
+                &device,
+                chunk,
+            )
+            .unwrap()
+        };
+        let (one, chunked) = (play(64), play(3));
+        assert_eq!(chunked.episodes.len(), 7);
+        assert_eq!(one.labelled, chunked.labelled);
+        assert!(one.labelled > 7);
+        assert_eq!(one.agreement, chunked.agreement);
+        assert_eq!(one.visits_mean, chunked.visits_mean);
+        for (a, b) in one.episodes.iter().zip(&chunked.episodes) {
+            assert_eq!(a.obs, b.obs);
+            assert_eq!(a.masks, b.masks);
+            assert_eq!(a.labels, b.labels);
+            assert_eq!(a.rewards, b.rewards);
+        }
     }
 
     /// Every collected state is weighted `disagreement_weight` exactly where the policy's own
