@@ -9,8 +9,9 @@
 //! `max_states`, oldest dropped first), and the network is trained for `epochs` passes of
 //! masked cross-entropy toward the expert's action, plus `vf_coef` × the squared error of its
 //! value head against the discounted return of the played trajectory. Episodes of a round are
-//! stepped in lockstep: one batched forward pass per step on this thread, the expert's labels
-//! and the environment steps in parallel on all cores.
+//! stepped in lockstep (in chunks of at most 1024, which bounds the memory the live experts'
+//! searches hold): one batched forward pass per step on this thread, the expert's labels and
+//! the environment steps in parallel on all cores.
 //!
 //! This module never names a concrete planner: the caller (the `adr-train` binary, through the
 //! registry) passes the expert as a [`PlannerFactory`].
@@ -373,7 +374,7 @@ struct Played {
 
 /// Episodes played in lockstep at most: a round of more is played in chunks of this many, one
 /// after the other. Each live episode holds its env and its expert (a search planner with its
-/// tree), about 1.5 MB for PUCT over the object-wise network, so a round of 10 000 episodes in
+/// tree), 1.5-3 MB for PUCT over the object-wise network, so a round of 10 000 episodes in
 /// one lockstep held 15 GB before its first label. Rounds of up to this many episodes (every
 /// shipped config) play exactly as before.
 const LOCKSTEP_MAX: usize = 1024;
