@@ -324,34 +324,16 @@ fn permute_actions<T: Copy>(row: &[T], perm: &[usize], out: &mut Vec<T>) {
     out.push(row[perm.len()]);
 }
 
+/// An episode being played: its env, its expert, and what it has labelled so far.
 struct Episode {
     env: AdrEnv,
     expert: Box<dyn Planner>,
     rng: ChaCha8Rng,
-    obs: Vec<f32>,
-    masks: Vec<bool>,
-    labels: Vec<i64>,
-    rewards: Vec<f32>,
-    weights: Vec<f32>,
-    targets: Vec<f32>,
-}
-
-impl Episode {
-    /// The episode's labelled data, its env and expert dropped (their memory freed: a chunk's
-    /// search trees need not outlive it).
-    fn data_only(self) -> EpisodeData {
-        EpisodeData {
-            obs: self.obs,
-            masks: self.masks,
-            labels: self.labels,
-            rewards: self.rewards,
-            weights: self.weights,
-            targets: self.targets,
-        }
-    }
+    data: EpisodeData,
 }
 
 /// A played episode's labelled states.
+#[derive(Default)]
 struct EpisodeData {
     obs: Vec<f32>,
     masks: Vec<bool>,
@@ -379,21 +361,9 @@ struct Played {
 /// shipped config) play exactly as before.
 const LOCKSTEP_MAX: usize = 1024;
 
-/// Play round `round`'s `dc.episodes` episodes, in lockstep chunks of at most [`LOCKSTEP_MAX`]
-/// ([`collect_chunk`]), and pool their figures.
+/// Play round `round`'s `dc.episodes` episodes in lockstep chunks of at most `chunk`
+/// ([`collect_chunk`]; [`LOCKSTEP_MAX`] in training) and pool their figures.
 fn collect_round(
-    model: &ActorCritic,
-    expert: &dyn PlannerFactory,
-    envs: &[EnvConfig],
-    (dc, round): (&DistillConfig, usize),
-    seed: impl Fn(usize) -> u64,
-    device: &burn::tensor::Device,
-) -> Result<Played> {
-    collect_in_chunks(model, expert, envs, (dc, round), seed, device, LOCKSTEP_MAX)
-}
-
-/// [`collect_round`] with chunks of at most `chunk` episodes.
-fn collect_in_chunks(
     model: &ActorCritic,
     expert: &dyn PlannerFactory,
     envs: &[EnvConfig],
@@ -451,12 +421,7 @@ fn collect_chunk(
                 env: AdrEnv::new(envs[k % envs.len()].clone(), seed)?,
                 expert: planner,
                 rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5eed),
-                obs: Vec::new(),
-                masks: Vec::new(),
-                labels: Vec::new(),
-                rewards: Vec::new(),
-                weights: Vec::new(),
-                targets: Vec::new(),
+                data: EpisodeData::default(),
             })
         })
         .collect::<Result<_>>()?;
@@ -493,18 +458,21 @@ fn collect_chunk(
                     e.env.step(own);
                     return (false, false);
                 };
-                e.obs.extend_from_slice(o);
-                e.masks.extend_from_slice(e.env.action_masks());
-                e.labels.push(label as i64);
-                e.weights.push(if own == label {
+                e.data.obs.extend_from_slice(o);
+                e.data.masks.extend_from_slice(e.env.action_masks());
+                e.data.labels.push(label as i64);
+                e.data.weights.push(if own == label {
                     1.0
                 } else {
                     dc.disagreement_weight as f32
                 });
                 if soft {
                     match dc.target.distribution(e.expert.as_ref()) {
-                        Some(p) => e.targets.extend_from_slice(&p),
-                        None => e.targets.extend((0..na).map(|a| (a == label) as u8 as f32)),
+                        Some(p) => e.data.targets.extend_from_slice(&p),
+                        None => e
+                            .data
+                            .targets
+                            .extend((0..na).map(|a| (a == label) as u8 as f32)),
                     }
                 }
                 let play = if e.rng.random::<f64>() < p_expert {
@@ -513,7 +481,7 @@ fn collect_chunk(
                     own
                 };
                 let s = e.env.step(play);
-                e.rewards.push(s.reward as f32);
+                e.data.rewards.push(s.reward as f32);
                 (true, own == label)
             })
             .collect();
@@ -527,7 +495,7 @@ fn collect_chunk(
         visits_mean: visits / eps.len() as f64,
         agreement: agree as f64 / labelled.max(1) as f64,
         labelled,
-        episodes: eps.into_iter().map(Episode::data_only).collect(),
+        episodes: eps.into_iter().map(|e| e.data).collect(),
     })
 }
 
@@ -737,7 +705,15 @@ pub fn distill(
                 .wrapping_add(cfg.seed.wrapping_mul(1 << 24))
                 .wrapping_add((round * dc.episodes + k) as u64)
         };
-        let played = collect_round(&model.valid(), expert, &envs, (&dc, round), seeds, &device)?;
+        let played = collect_round(
+            &model.valid(),
+            expert,
+            &envs,
+            (&dc, round),
+            seeds,
+            &device,
+            LOCKSTEP_MAX,
+        )?;
         data.append(&played, gamma);
         data.keep_last(dc.max_states, os, na);
         // 2. train on the aggregated dataset
@@ -860,7 +836,7 @@ mod tests {
         .unwrap();
         let expert = FnFactory::new("greedy-ratio", || Box::new(Greedy(Score::Ratio)));
         let play = |chunk| {
-            collect_in_chunks(
+            collect_round(
                 &model,
                 &expert,
                 &envs,
@@ -917,6 +893,7 @@ mod tests {
             (&dc, 1),
             |k| 70 + k as u64,
             &device,
+            LOCKSTEP_MAX,
         )
         .unwrap();
         let os = policy.observation.obs_size(8);
