@@ -32,13 +32,13 @@ use crate::env::{AdrEnv, EnvConfig, Scenario};
 use crate::error::{Error, Result};
 use crate::planner::{Planner, PlannerFactory};
 use crate::ppo::checkpoint::{self, Meta};
-use crate::ppo::config::{LrSchedule, TrainConfig};
+use crate::ppo::config::{GradShards, LrSchedule, TrainConfig};
 use crate::ppo::dist::{argmax_row, masked_log_probs};
 use crate::ppo::metrics::{MetricsWriter, progress_message};
 use crate::ppo::model::ActorCritic;
 use crate::ppo::run_dir;
-use crate::ppo::train::{evaluate_policy, forward_cpu, write_run_config};
-use crate::ppo::update::{clip_global_norm, ensure_finite, param_ids};
+use crate::ppo::train::{evaluate_policy, forward_cpu, shard_count, write_run_config};
+use crate::ppo::update::{clip_global_norm, ensure_finite, param_ids, shard_blocks};
 
 /// The `[distill]` section of a training config: when present, `adr-train` distils the expert
 /// instead of running PPO.
@@ -84,6 +84,11 @@ pub struct DistillConfig {
     /// collected, differed from the expert's label (1: every state alike; above 1 the states
     /// the policy got wrong count more, as a hard-example weight).
     pub disagreement_weight: f64,
+    /// Row blocks each minibatch's gradient is computed in at once, as `ppo.grad_shards` (a
+    /// count, or `"auto"`: from the minibatch's weight reuse and the thread count, resolved
+    /// when the run starts and recorded in its `config.toml`). With one block the update runs
+    /// on one core while the labelling before it runs on all of them.
+    pub grad_shards: GradShards,
 }
 
 /// The policy target of a distillation (`distill.target`).
@@ -131,6 +136,7 @@ impl Default for DistillConfig {
             scenarios: Vec::new(),
             target: DistillTarget::Action,
             disagreement_weight: 1.0,
+            grad_shards: GradShards::Auto,
         }
     }
 }
@@ -154,10 +160,25 @@ impl DistillConfig {
             ("epochs", self.epochs),
             ("batch_size", self.batch_size),
             ("max_states", self.max_states),
+            (
+                "grad_shards",
+                match self.grad_shards {
+                    GradShards::Fixed(n) => n,
+                    GradShards::Auto => 1,
+                },
+            ),
         ] {
             if v == 0 {
                 return Err(Error::config(f(n), "must be at least 1"));
             }
+        }
+        if let GradShards::Fixed(n) = self.grad_shards
+            && n > self.batch_size
+        {
+            return Err(Error::config(
+                f("grad_shards"),
+                format!("{n} exceeds batch_size = {}", self.batch_size),
+            ));
         }
         if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
             return Err(Error::config(f("learning_rate"), "must be positive"));
@@ -267,6 +288,10 @@ pub struct RoundLog {
     pub value_loss: f64,
     /// Held-out mean visits after the round.
     pub eval_visits_mean: f64,
+    /// Wall-clock seconds of the round's three phases: playing and labelling its episodes,
+    /// training on the aggregated states, and the held-out evaluation (with the checkpoint
+    /// writes). The only columns a re-run does not repeat.
+    pub seconds: [f64; 3],
 }
 
 impl RoundLog {
@@ -278,7 +303,7 @@ impl RoundLog {
 
     /// Every logged figure with its `metrics.csv` column name, in column order (step, and the
     /// rollout and eval columns, named as PPO's so `adr-eval curves` reads both).
-    pub fn fields(&self) -> [(&'static str, f64); 7] {
+    pub fn fields(&self) -> [(&'static str, f64); 10] {
         [
             ("step", self.step as f64),
             ("distill/round", self.round as f64),
@@ -287,6 +312,9 @@ impl RoundLog {
             ("distill/ce_loss", self.ce_loss),
             ("distill/value_loss", self.value_loss),
             ("eval/visits_mean", self.eval_visits_mean),
+            ("time/collect_s", self.seconds[0]),
+            ("time/train_s", self.seconds[1]),
+            ("time/eval_s", self.seconds[2]),
         ]
     }
 }
@@ -503,14 +531,16 @@ fn collect_chunk(
 /// every row's debris in a fresh random order): masked cross-entropy toward the label (or the
 /// search's distribution), each state weighted as `Dataset::weights` says, plus `vf_coef` ×
 /// the value head's squared error against the return,
-/// gradients clipped as PPO's, Adam at learning rate `lr`. Returns the model and the last
-/// epoch's mean cross-entropy and value loss.
+/// gradients clipped as PPO's, Adam at learning rate `lr`. Each minibatch's gradient is
+/// computed in `shards` row blocks at once ([`shard_blocks`]; one block: the whole minibatch,
+/// as before the setting existed, to the bit). Returns the model and the last epoch's mean
+/// cross-entropy and value loss.
 #[allow(clippy::too_many_arguments)]
 fn train_round(
     mut model: ActorCritic,
     optim: &mut burn::optim::ModuleOptimizer,
     data: &Dataset,
-    dc: &DistillConfig,
+    (dc, shards): (&DistillConfig, usize),
     cfg: &TrainConfig,
     ids: &[(burn::module::ParamId, usize)],
     rng: &mut ChaCha8Rng,
@@ -534,9 +564,9 @@ fn train_round(
         for chunk in idx.chunks(dc.batch_size) {
             let b = chunk.len();
             let mut o = Vec::with_capacity(b * os);
-            let mut m = Vec::with_capacity(b * na);
+            let mut mk = Vec::with_capacity(b * na);
             let mut l = Vec::with_capacity(b);
-            let mut r = Vec::with_capacity(b);
+            let mut rv = Vec::with_capacity(b);
             let mut w = Vec::with_capacity(b);
             let mut t = Vec::with_capacity(if soft { b * na } else { 0 });
             for &i in chunk {
@@ -546,7 +576,7 @@ fn train_round(
                 );
                 if dc.permute_debris {
                     perm.shuffle(rng);
-                    permute_row(obs, mask, &perm, &mut o, &mut m);
+                    permute_row(obs, mask, &perm, &mut o, &mut mk);
                     if soft {
                         permute_actions(&data.targets[i * na..(i + 1) * na], &perm, &mut t);
                     }
@@ -558,52 +588,88 @@ fn train_round(
                     });
                 } else {
                     o.extend_from_slice(obs);
-                    m.extend_from_slice(mask);
+                    mk.extend_from_slice(mask);
                     l.push(data.labels[i]);
                     if soft {
                         t.extend_from_slice(&data.targets[i * na..(i + 1) * na]);
                     }
                 }
-                r.push(data.returns[i]);
+                rv.push(data.returns[i]);
                 w.push(data.weights[i]);
             }
-            let x = Tensor::<2>::from_data(TensorData::new(o, [b, os]), ad);
-            let valid = Tensor::<2, Bool>::from_data(TensorData::new(m, [b, na]), ad);
-            let labels = Tensor::<2, Int>::from_data(TensorData::new(l, [b, 1]), ad);
-            let ret = Tensor::<1>::from_data(TensorData::new(r, [b]), ad);
             // each state's share of the policy loss: its weight over the batch's total (with
             // every weight 1, the plain mean, computed as before)
             let weighted = dc.disagreement_weight != 1.0;
             let w_sum: f32 = w.iter().sum();
-            let share = Tensor::<1>::from_data(TensorData::new(w, [b]), ad).div_scalar(w_sum);
-            let average = |per_state: Tensor<1>| {
-                if weighted {
-                    (per_state * share.clone()).sum()
+            // the loss of rows `r` of the minibatch, weighted by their share of it (their
+            // count over `b`; the whole minibatch: the loss itself), and its gradient
+            let block = |m: &ActorCritic, r: std::ops::Range<usize>| {
+                let (k, whole) = (r.len(), r.len() == b);
+                let scale = k as f32 / b as f32;
+                let x = Tensor::<2>::from_data(
+                    TensorData::new(o[r.start * os..r.end * os].to_vec(), [k, os]),
+                    ad,
+                );
+                let valid = Tensor::<2, Bool>::from_data(
+                    TensorData::new(mk[r.start * na..r.end * na].to_vec(), [k, na]),
+                    ad,
+                );
+                let labels =
+                    Tensor::<2, Int>::from_data(TensorData::new(l[r.clone()].to_vec(), [k, 1]), ad);
+                let ret = Tensor::<1>::from_data(TensorData::new(rv[r.clone()].to_vec(), [k]), ad);
+                let share = Tensor::<1>::from_data(TensorData::new(w[r.clone()].to_vec(), [k]), ad)
+                    .div_scalar(w_sum);
+                let mean = |t: Tensor<1>| {
+                    if whole {
+                        t.mean()
+                    } else {
+                        t.mean().mul_scalar(scale)
+                    }
+                };
+                let average = |per_state: Tensor<1>| {
+                    if weighted {
+                        (per_state * share.clone()).sum()
+                    } else {
+                        mean(per_state)
+                    }
+                };
+                let (logits, values) = m.forward(x);
+                let lp = masked_log_probs(logits, valid);
+                let ce = if soft {
+                    // cross-entropy toward the search's distribution
+                    let target = Tensor::<2>::from_data(
+                        TensorData::new(t[r.start * na..r.end * na].to_vec(), [k, na]),
+                        ad,
+                    );
+                    average((lp * target).sum_dim(1).flatten::<1>(0, 1)).neg()
                 } else {
-                    per_state.mean()
-                }
+                    average(lp.gather(1, labels).flatten::<1>(0, 1)).neg()
+                };
+                let vl = mean((values - ret).square());
+                let total = ce.clone() + vl.clone().mul_scalar(dc.vf_coef as f32);
+                let figures = if last {
+                    Tensor::cat(vec![ce.detach(), vl.detach()], 0)
+                        .into_data()
+                        .try_to_vec::<f32>()
+                        .unwrap_or_else(|_| vec![f32::NAN; 2])
+                } else {
+                    Vec::new()
+                };
+                (figures, GradientsParams::from_grads(total.backward(), m))
             };
-            let (logits, values) = model.forward(x);
-            let lp = masked_log_probs(logits, valid);
-            let ce = if soft {
-                // cross-entropy toward the search's distribution
-                let target = Tensor::<2>::from_data(TensorData::new(t, [b, na]), ad);
-                average((lp * target).sum_dim(1).flatten::<1>(0, 1)).neg()
+            let (figures, mut grads) = if shards <= 1 {
+                let (f, g) = block(&model, 0..b);
+                (vec![f], g)
             } else {
-                average(lp.gather(1, labels).flatten::<1>(0, 1)).neg()
+                shard_blocks(&model, b, shards, ids, block)
             };
-            let vl = (values - ret).square().mean();
-            let total = ce.clone() + vl.clone().mul_scalar(dc.vf_coef as f32);
             if last {
-                let v: Vec<f32> = Tensor::cat(vec![ce.clone().detach(), vl.clone().detach()], 0)
-                    .into_data()
-                    .try_to_vec()
-                    .unwrap_or_else(|_| vec![f32::NAN; 2]);
-                ce_sum += v[0] as f64;
-                vl_sum += v[1] as f64;
+                // each block's terms are already weighted by its share: their sum is the batch's
+                let sum = |i: usize| figures.iter().map(|f| f[i] as f64).sum::<f64>();
+                ce_sum += sum(0);
+                vl_sum += sum(1);
                 batches += 1;
             }
-            let mut grads = GradientsParams::from_grads(total.backward(), &model);
             clip_global_norm(&mut grads, ids, cfg.ppo.max_grad_norm);
             model = optim.step(lr, model, grads);
         }
@@ -667,8 +733,6 @@ pub fn distill(
     let run_dir: PathBuf = cfg.run_dir.clone();
     let _lock = run_dir::RunLock::acquire(&run_dir)?;
     run_dir::check_fresh(&run_dir, overwrite)?;
-    write_run_config(cfg)?;
-    let mut metrics = MetricsWriter::open(&run_dir, &RoundLog::default().fields().map(|(n, _)| n))?;
 
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let mut model = ActorCritic::new(&cfg.policy, cfg.env.n_debris, &mut rng, &ad)?;
@@ -677,6 +741,14 @@ pub fn distill(
         // warm start, as for PPO: the student begins as a compatible checkpoint
         (model, optim) = checkpoint::load_init(init, &cfg.policy, cfg.env.n_debris, &ad, optim)?;
     }
+    // the shard count, resolved once and recorded, as PPO's
+    let shards = shard_count(dc.grad_shards, dc.batch_size, &model);
+    let mut recorded = cfg.clone();
+    if let Some(d) = recorded.distill.as_mut() {
+        d.grad_shards = GradShards::Fixed(shards);
+    }
+    write_run_config(&recorded)?;
+    let mut metrics = MetricsWriter::open(&run_dir, &RoundLog::default().fields().map(|(n, _)| n))?;
     let ids = param_ids(&model);
     let (os, na) = (
         cfg.policy.observation.obs_size(cfg.env.n_debris),
@@ -705,6 +777,7 @@ pub fn distill(
                 .wrapping_add(cfg.seed.wrapping_mul(1 << 24))
                 .wrapping_add((round * dc.episodes + k) as u64)
         };
+        let t0 = std::time::Instant::now();
         let played = collect_round(
             &model.valid(),
             expert,
@@ -716,14 +789,26 @@ pub fn distill(
         )?;
         data.append(&played, gamma);
         data.keep_last(dc.max_states, os, na);
+        let t1 = std::time::Instant::now();
         // 2. train on the aggregated dataset
         let lr = dc
             .lr_schedule
             .at(dc.learning_rate, 1.0 - round as f64 / dc.rounds as f64);
         let (ce, vl);
-        (model, ce, vl) = train_round(model, &mut optim, &data, &dc, cfg, &ids, &mut rng, lr, &ad);
+        (model, ce, vl) = train_round(
+            model,
+            &mut optim,
+            &data,
+            (&dc, shards),
+            cfg,
+            &ids,
+            &mut rng,
+            lr,
+            &ad,
+        );
         ensure_finite(&model, round as u64)?;
         let n = data.len();
+        let t2 = std::time::Instant::now();
         // 3. evaluate, log, checkpoint
         let valid_model = model.valid();
         let ev = evaluate_policy(
@@ -741,9 +826,8 @@ pub fn distill(
             ce_loss: ce,
             value_loss: vl,
             eval_visits_mean: ev,
+            seconds: [0.0; 3],
         };
-        let fields = log.fields();
-        metrics.write(&fields)?;
         let meta = Meta::new(cfg.env.clone(), cfg.policy.clone(), log.step, Some(ev));
         checkpoint::write_dir(&run_dir.join("latest"), |d| {
             checkpoint::save_model(d, &valid_model, &meta)
@@ -754,6 +838,12 @@ pub fn distill(
                 checkpoint::save_model(d, &valid_model, &meta)
             })?;
         }
+        let log = RoundLog {
+            seconds: [t1 - t0, t2 - t1, t2.elapsed()].map(|d| d.as_secs_f64()),
+            ..log
+        };
+        let fields = log.fields();
+        metrics.write(&fields)?;
         if let Some(b) = &bar {
             b.inc(1);
             b.set_message(format!(
@@ -800,6 +890,114 @@ mod tests {
             got.iter()
                 .all(|c| !c.randomize && c.n_debris == env.n_debris)
         );
+    }
+
+    /// A minibatch's gradient in two or three row blocks at once gives the update one block
+    /// gives, up to float summation order: the same parameters after a round's training (one
+    /// epoch, several minibatches, the hard-example weights off and on) and the same loss
+    /// figures, for the object-wise network and the MLP; and `distill.grad_shards` reads a count or
+    /// `"auto"` and refuses 0 and a count above the minibatch, by name.
+    #[test]
+    fn sharded_distill_updates_equal_one_block() {
+        use crate::baselines::{Greedy, Score};
+        use crate::planner::FnFactory;
+        use crate::ppo::config::{PolicyConfig, PolicyKind};
+        let env = EnvConfig {
+            n_debris: 8,
+            ..Default::default()
+        };
+        let device = crate::ppo::default_device();
+        let ad = device.clone().autodiff();
+        for (kind, weight) in [
+            (PolicyKind::Objectwise, 1.0),
+            (PolicyKind::Objectwise, 3.0),
+            (PolicyKind::Mlp, 3.0),
+        ] {
+            let dc = DistillConfig {
+                episodes: 6,
+                epochs: 1,
+                batch_size: 16,
+                beta: 1.0,
+                disagreement_weight: weight,
+                ..Default::default()
+            };
+            let cfg = TrainConfig {
+                env: env.clone(),
+                policy: PolicyConfig {
+                    kind,
+                    ..Default::default()
+                },
+                ..Default::default()
+            };
+            let model =
+                ActorCritic::new(&cfg.policy, 8, &mut ChaCha8Rng::seed_from_u64(9), &ad).unwrap();
+            let expert = FnFactory::new("greedy-ratio", || Box::new(Greedy(Score::Ratio)));
+            let played = collect_round(
+                &model.valid(),
+                &expert,
+                std::slice::from_ref(&env),
+                (&dc, 1),
+                |k| 30 + k as u64,
+                &device,
+                LOCKSTEP_MAX,
+            )
+            .unwrap();
+            let mut data = Dataset::default();
+            data.append(&played, 0.99);
+            assert!(data.len() > 2 * dc.batch_size, "{} states", data.len());
+            let ids = param_ids(&model);
+            let train = |shards| {
+                let mut optim = crate::ppo::adam::optimizer(cfg.ppo.adam_eps, cfg.backend);
+                let mut rng = ChaCha8Rng::seed_from_u64(4);
+                let (m, ce, vl) = train_round(
+                    model.clone(),
+                    &mut optim,
+                    &data,
+                    (&dc, shards),
+                    &cfg,
+                    &ids,
+                    &mut rng,
+                    1e-3,
+                    &ad,
+                );
+                (m.flat_params(), ce, vl)
+            };
+            let (p1, ce1, vl1) = train(1);
+            for shards in [2, 3] {
+                let (p, ce, vl) = train(shards);
+                assert!(
+                    (ce - ce1).abs() < 1e-5 * ce1.abs().max(1.0),
+                    "{kind:?} {shards}: {ce} vs {ce1}"
+                );
+                assert!(
+                    (vl - vl1).abs() < 1e-5 * vl1.abs().max(1.0),
+                    "{kind:?} {shards}: {vl} vs {vl1}"
+                );
+                let moved = p1
+                    .iter()
+                    .zip(&p)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0f32, f32::max);
+                assert!(
+                    moved < 1e-5,
+                    "{kind:?} {shards} shards: parameters differ by {moved}"
+                );
+            }
+            // the update did move the parameters (the comparison is not of two no-ops)
+            let start = model.flat_params();
+            assert!(start.iter().zip(&p1).any(|(a, b)| (a - b).abs() > 1e-4));
+        }
+        let p = std::path::Path::new("t.toml");
+        let c = TrainConfig::from_toml("[distill]\ngrad_shards = 2\n", p).unwrap();
+        assert_eq!(c.distill.unwrap().grad_shards, GradShards::Fixed(2));
+        let c = TrainConfig::from_toml("[distill]\ngrad_shards = \"auto\"\n", p).unwrap();
+        assert_eq!(c.distill.unwrap().grad_shards, GradShards::Auto);
+        for (bad, want) in [("0", "at least 1"), ("257", "exceeds batch_size")] {
+            let c =
+                TrainConfig::from_toml(&format!("[distill]\ngrad_shards = {bad}\n"), p).unwrap();
+            let e = c.distill.unwrap().validate().unwrap_err().to_string();
+            assert!(e.contains("distill.grad_shards") && e.contains(want), "{e}");
+        }
     }
 
     /// A round played in lockstep chunks labels the same states as one lockstep over all its

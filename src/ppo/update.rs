@@ -399,30 +399,52 @@ pub fn sharded_grads(
         let (st, g, _) = one(model, mb);
         return (st, g);
     }
+    let (outs, g) = shard_blocks(model, n, shards, ids, |m, r| {
+        let (st, g, w) = one(m, &mb.rows(r));
+        ((st, w), g)
+    });
+    let mut st = LossStats::default();
+    for (s, w) in &outs {
+        st.add_scaled(s, *w);
+    }
+    (st, g)
+}
+
+/// The gradients of a loss computed over `shards` contiguous blocks of `n` rows at once
+/// (rayon), block `k` by `one(replica, rows)` on its own autodiff replica of `model` (block 0 on
+/// `model` itself; same parameter ids, separate graphs), summed in block order; with each
+/// block's figures. `one` weighs its block's loss by the block's share of the whole (a mean
+/// over rows: `n_k / n`), so the sum is the whole loss's gradient up to float summation order.
+/// The split depends only on `n` and `shards`, never on the thread count.
+pub fn shard_blocks<S: Send>(
+    model: &ActorCritic,
+    n: usize,
+    shards: usize,
+    ids: &[(ParamId, usize)],
+    one: impl Fn(&ActorCritic, std::ops::Range<usize>) -> (S, GradientsParams) + Sync,
+) -> (Vec<S>, GradientsParams) {
+    let shards = shards.clamp(1, n.max(1));
     let bounds: Vec<std::ops::Range<usize>> = (0..shards)
         .map(|k| k * n / shards..(k + 1) * n / shards)
         .collect();
-    let parts: Vec<Minibatch> = bounds.into_iter().map(|r| mb.rows(r)).collect();
     let replicas: Vec<ActorCritic> = (1..shards).map(|_| model.valid().train()).collect();
     use rayon::prelude::*;
-    let mut outs: Vec<(LossStats, GradientsParams, f64)> = parts
-        .par_iter()
+    let outs: Vec<(S, GradientsParams)> = bounds
+        .into_par_iter()
         .enumerate()
-        .map(|(k, part)| one(if k == 0 { model } else { &replicas[k - 1] }, part))
+        .map(|(k, r)| one(if k == 0 { model } else { &replicas[k - 1] }, r))
         .collect();
-    let mut st = LossStats::default();
-    for (s, _, w) in &outs {
-        st.add_scaled(s, *w);
-    }
-    let (first, rest) = outs.split_at_mut(1);
-    let acc = &mut first[0].1;
-    for (_, g, _) in rest.iter_mut() {
+    let mut figures = Vec::with_capacity(outs.len());
+    let mut grads = outs.into_iter();
+    let (first, mut acc) = grads.next().expect("at least one block");
+    figures.push(first);
+    for (f, mut g) in grads {
         for &(id, r) in ids {
-            by_rank!(r, add_grad(acc, g, id));
+            by_rank!(r, add_grad(&mut acc, &mut g, id));
         }
+        figures.push(f);
     }
-    let g = std::mem::replace(acc, GradientsParams::new());
-    (st, g)
+    (figures, acc)
 }
 
 /// Check after an update that every parameter of `model` is finite.

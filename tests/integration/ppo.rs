@@ -347,6 +347,18 @@ fn distillation_learns_its_expert() {
     assert_eq!(m.flat_params().len(), s.model.flat_params().len());
     let csv = std::fs::read_to_string(dir.path().join("metrics.csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 4);
+    // each round's phases are timed: labelling, training, evaluation, in metrics.csv as in the
+    // returned rounds
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let cols = ["time/collect_s", "time/train_s", "time/eval_s"]
+        .map(|c| header.iter().position(|&h| h == c).expect(c));
+    for (line, round) in csv.lines().skip(1).zip(&s.rounds) {
+        let row: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+        for (k, &c) in cols.iter().enumerate() {
+            assert!(row[c] > 0.0, "{line}");
+            assert_eq!(row[c], round.seconds[k]);
+        }
+    }
     // a second distillation into the same directory is refused
     let e = adr::ppo::distill::distill(&cfg, &expert, false, false, None)
         .err()
