@@ -403,10 +403,11 @@ pub fn check_shards(dirs: &[(PathBuf, Option<RunRecord>)]) -> Result<Option<RunR
     Ok(Some(r))
 }
 
-/// The first field but `shard` (and, unless `scenarios`, the scenarios) where the records of
-/// two runs differ, as the error that names it and both directories (`scenarios`: they are
-/// shards; else whole runs split by scenario).
-fn disagreement(d0: &Path, r0: &RunRecord, d: &Path, r: &RunRecord, scenarios: bool) -> Result<()> {
+/// The first field but `shard` where the records of two runs differ, as the error that names
+/// it and both directories: with `shards`, the records of two shards of one run (the
+/// scenarios compared too); else of two whole runs split by scenario (the scenarios not
+/// compared).
+fn disagreement(d0: &Path, r0: &RunRecord, d: &Path, r: &RunRecord, shards: bool) -> Result<()> {
     let differs = [
         ("version", r0.version.clone(), r.version.clone()),
         (
@@ -425,12 +426,12 @@ fn disagreement(d0: &Path, r0: &RunRecord, d: &Path, r: &RunRecord, scenarios: b
         ("fields", r0.fields.clone(), r.fields.clone()),
     ]
     .into_iter()
-    .filter(|(f, _, _)| scenarios || *f != "scenarios")
+    .filter(|(f, _, _)| shards || *f != "scenarios")
     .find(|(_, a, b)| a != b);
     match differs {
         Some((f, a, b)) => Err(Error::Other(format!(
             "{} disagree on {f}: {} has {a}, {} has {b}",
-            if scenarios { "shards" } else { "runs" },
+            if shards { "shards" } else { "runs" },
             d0.display(),
             d.display()
         ))),

@@ -105,6 +105,22 @@ impl GradShards {
             }
         }
     }
+
+    /// Check a fixed count against minibatches of `batch_size` rows: at least 1, at most
+    /// `batch_size`. `"auto"` always passes.
+    ///
+    /// # Errors
+    /// [`Error::Config`] naming `field`.
+    pub fn check(self, field: &str, batch_size: usize) -> Result<()> {
+        match self {
+            GradShards::Fixed(0) => Err(Error::config(field, "must be at least 1")),
+            GradShards::Fixed(n) if n > batch_size => Err(Error::config(
+                field,
+                format!("{n} exceeds batch_size = {batch_size}"),
+            )),
+            _ => Ok(()),
+        }
+    }
 }
 
 impl Serialize for GradShards {
@@ -435,13 +451,6 @@ impl TrainConfig {
             ("n_envs", p.n_envs),
             ("batch_size", p.batch_size),
             ("n_epochs", p.n_epochs),
-            (
-                "grad_shards",
-                match p.grad_shards {
-                    GradShards::Fixed(n) => n,
-                    GradShards::Auto => 1,
-                },
-            ),
         ] {
             if v == 0 {
                 return Err(Error::config(format!("ppo.{name}"), "must be at least 1"));
@@ -466,14 +475,7 @@ impl TrainConfig {
                 format!("{} exceeds n_steps × n_envs = {rollout}", p.batch_size),
             ));
         }
-        if let GradShards::Fixed(n) = p.grad_shards
-            && n > p.batch_size
-        {
-            return Err(Error::config(
-                "ppo.grad_shards",
-                format!("{n} exceeds batch_size = {}", p.batch_size),
-            ));
-        }
+        p.grad_shards.check("ppo.grad_shards", p.batch_size)?;
         if p.normalize_advantage && p.batch_size < 2 {
             return Err(Error::config(
                 "ppo.batch_size",

@@ -160,26 +160,12 @@ impl DistillConfig {
             ("epochs", self.epochs),
             ("batch_size", self.batch_size),
             ("max_states", self.max_states),
-            (
-                "grad_shards",
-                match self.grad_shards {
-                    GradShards::Fixed(n) => n,
-                    GradShards::Auto => 1,
-                },
-            ),
         ] {
             if v == 0 {
                 return Err(Error::config(f(n), "must be at least 1"));
             }
         }
-        if let GradShards::Fixed(n) = self.grad_shards
-            && n > self.batch_size
-        {
-            return Err(Error::config(
-                f("grad_shards"),
-                format!("{n} exceeds batch_size = {}", self.batch_size),
-            ));
-        }
+        self.grad_shards.check(&f("grad_shards"), self.batch_size)?;
         if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
             return Err(Error::config(f("learning_rate"), "must be positive"));
         }
@@ -371,15 +357,29 @@ struct EpisodeData {
     targets: Vec<f32>,
 }
 
-/// A round's played episodes and their figures.
+/// A round's played episodes and their counts (summed over its chunks as they are, so a
+/// round's figures do not depend on how it was chunked).
+#[derive(Default)]
 struct Played {
     episodes: Vec<EpisodeData>,
     /// States the expert labelled.
     labelled: usize,
-    /// Fraction of those where the policy's argmax equalled the label.
-    agreement: f64,
+    /// Of those, the states where the policy's argmax equalled the label.
+    agreed: usize,
+    /// Debris visited, summed over the played episodes.
+    visits: f64,
+}
+
+impl Played {
+    /// Fraction of the labelled states where the policy's argmax equalled the label.
+    fn agreement(&self) -> f64 {
+        self.agreed as f64 / self.labelled.max(1) as f64
+    }
+
     /// Mean visits of the played episodes.
-    visits_mean: f64,
+    fn visits_mean(&self) -> f64 {
+        self.visits / self.episodes.len() as f64
+    }
 }
 
 /// Episodes played in lockstep at most: a round of more is played in chunks of this many, one
@@ -402,22 +402,16 @@ fn collect_round(
 ) -> Result<Played> {
     let mut all = Played {
         episodes: Vec::with_capacity(dc.episodes),
-        labelled: 0,
-        agreement: 0.0,
-        visits_mean: 0.0,
+        ..Played::default()
     };
-    let (mut agree, mut visits) = (0.0, 0.0);
     for start in (0..dc.episodes).step_by(chunk) {
         let ks = start..(start + chunk).min(dc.episodes);
-        let len = ks.len() as f64;
         let p = collect_chunk(model, expert, envs, (dc, round), ks, &seed, device)?;
-        agree += p.agreement * p.labelled as f64;
-        visits += p.visits_mean * len;
         all.labelled += p.labelled;
+        all.agreed += p.agreed;
+        all.visits += p.visits;
         all.episodes.extend(p.episodes);
     }
-    all.agreement = agree / all.labelled.max(1) as f64;
-    all.visits_mean = visits / dc.episodes.max(1) as f64;
     Ok(all)
 }
 
@@ -518,10 +512,9 @@ fn collect_chunk(
             agree += a as usize;
         }
     }
-    let visits: f64 = eps.iter().map(|e| e.env.visited_count() as f64).sum();
     Ok(Played {
-        visits_mean: visits / eps.len() as f64,
-        agreement: agree as f64 / labelled.max(1) as f64,
+        visits: eps.iter().map(|e| e.env.visited_count() as f64).sum(),
+        agreed: agree,
         labelled,
         episodes: eps.into_iter().map(|e| e.data).collect(),
     })
@@ -657,12 +650,7 @@ fn train_round(
                 };
                 (figures, GradientsParams::from_grads(total.backward(), m))
             };
-            let (figures, mut grads) = if shards <= 1 {
-                let (f, g) = block(&model, 0..b);
-                (vec![f], g)
-            } else {
-                shard_blocks(&model, b, shards, ids, block)
-            };
+            let (figures, mut grads) = shard_blocks(&model, b, shards, ids, block);
             if last {
                 // each block's terms are already weighted by its share: their sum is the batch's
                 let sum = |i: usize| figures.iter().map(|f| f[i] as f64).sum::<f64>();
@@ -818,17 +806,8 @@ pub fn distill(
             cfg.eval_episodes,
             &device,
         );
-        let log = RoundLog {
-            round: round + 1,
-            step: logs.last().map_or(0, |l: &RoundLog| l.step) + played.labelled as u64,
-            visits_mean: played.visits_mean,
-            agreement: played.agreement,
-            ce_loss: ce,
-            value_loss: vl,
-            eval_visits_mean: ev,
-            seconds: [0.0; 3],
-        };
-        let meta = Meta::new(cfg.env.clone(), cfg.policy.clone(), log.step, Some(ev));
+        let step = logs.last().map_or(0, |l: &RoundLog| l.step) + played.labelled as u64;
+        let meta = Meta::new(cfg.env.clone(), cfg.policy.clone(), step, Some(ev));
         checkpoint::write_dir(&run_dir.join("latest"), |d| {
             checkpoint::save_model(d, &valid_model, &meta)
         })?;
@@ -839,8 +818,14 @@ pub fn distill(
             })?;
         }
         let log = RoundLog {
+            round: round + 1,
+            step,
+            visits_mean: played.visits_mean(),
+            agreement: played.agreement(),
+            ce_loss: ce,
+            value_loss: vl,
+            eval_visits_mean: ev,
             seconds: [t1 - t0, t2 - t1, t2.elapsed()].map(|d| d.as_secs_f64()),
-            ..log
         };
         let fields = log.fields();
         metrics.write(&fields)?;
@@ -1049,8 +1034,8 @@ mod tests {
         assert_eq!(chunked.episodes.len(), 7);
         assert_eq!(one.labelled, chunked.labelled);
         assert!(one.labelled > 7);
-        assert_eq!(one.agreement, chunked.agreement);
-        assert_eq!(one.visits_mean, chunked.visits_mean);
+        assert_eq!(one.agreement(), chunked.agreement());
+        assert_eq!(one.visits_mean(), chunked.visits_mean());
         for (a, b) in one.episodes.iter().zip(&chunked.episodes) {
             assert_eq!(a.obs, b.obs);
             assert_eq!(a.masks, b.masks);
