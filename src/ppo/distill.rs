@@ -37,7 +37,7 @@ use crate::ppo::dist::{argmax_row, masked_log_probs};
 use crate::ppo::metrics::{MetricsWriter, progress_message};
 use crate::ppo::model::ActorCritic;
 use crate::ppo::run_dir;
-use crate::ppo::train::{evaluate_policy, forward_cpu, shard_count, write_run_config};
+use crate::ppo::train::{announce_shards, evaluate_policy, forward_cpu, write_run_config};
 use crate::ppo::update::{clip_global_norm, ensure_finite, param_ids, shard_blocks};
 
 /// The `[distill]` section of a training config: when present, `adr-train` distils the expert
@@ -730,7 +730,13 @@ pub fn distill(
         (model, optim) = checkpoint::load_init(init, &cfg.policy, cfg.env.n_debris, &ad, optim)?;
     }
     // the shard count, resolved once and recorded, as PPO's
-    let shards = shard_count(dc.grad_shards, dc.batch_size, &model);
+    let shards = announce_shards(
+        "distill.grad_shards",
+        dc.grad_shards,
+        dc.batch_size,
+        &model,
+        progress,
+    );
     let mut recorded = cfg.clone();
     if let Some(d) = recorded.distill.as_mut() {
         d.grad_shards = GradShards::Fixed(shards);

@@ -317,6 +317,30 @@ pub fn shard_count(shards: GradShards, batch_size: usize, model: &ActorCritic) -
     )
 }
 
+/// The count `shards` (the setting named `field`, for minibatches of `batch_size` rows) gives
+/// for `model` on this machine's threads, as [`shard_count`]; what `"auto"` resolved to is said
+/// on stderr when `tell`.
+pub fn announce_shards(
+    field: &str,
+    shards: GradShards,
+    batch_size: usize,
+    model: &ActorCritic,
+    tell: bool,
+) -> usize {
+    let n = shard_count(shards, batch_size, model);
+    if shards == GradShards::Auto && tell {
+        eprintln!(
+            "adr-train: {field} \"auto\" = {n} (minibatch {batch_size} rows × {:.2} MMAC per row \
+             over {} parameters, {} threads, {} network(s) stepped at once)",
+            model.macs() as f64 / 1e6,
+            model.parameters(),
+            rayon::current_num_threads(),
+            model.concurrent_networks()
+        );
+    }
+    n
+}
+
 /// `cfg` with `ppo.grad_shards = "auto"` replaced by the count [`GradShards::resolve`] gives for
 /// `model` on this machine's threads (said on stderr when `tell`), and that count.
 pub fn with_shards_resolved(
@@ -325,21 +349,14 @@ pub fn with_shards_resolved(
     tell: bool,
 ) -> (TrainConfig, usize) {
     let mut c = cfg.clone();
-    let threads = rayon::current_num_threads();
-    let (macs, params) = (model.macs(), model.parameters());
-    let n = shard_count(c.ppo.grad_shards, c.ppo.batch_size, model);
-    if c.ppo.grad_shards == GradShards::Auto {
-        if tell {
-            eprintln!(
-                "adr-train: grad_shards \"auto\" = {n} (minibatch {} rows × {:.2} MMAC per row \
-                 over {params} parameters, {threads} threads, {} network(s) stepped at once)",
-                c.ppo.batch_size,
-                macs as f64 / 1e6,
-                model.concurrent_networks()
-            );
-        }
-        c.ppo.grad_shards = GradShards::Fixed(n);
-    }
+    let n = announce_shards(
+        "ppo.grad_shards",
+        c.ppo.grad_shards,
+        c.ppo.batch_size,
+        model,
+        tell,
+    );
+    c.ppo.grad_shards = GradShards::Fixed(n);
     (c, n)
 }
 

@@ -395,12 +395,13 @@ pub fn sharded_grads(
         let grads = loss.total.mul_scalar(w).backward();
         (st, GradientsParams::from_grads(grads, m), w as f64)
     };
-    if shards == 1 {
-        let (st, g, _) = one(model, mb);
-        return (st, g);
-    }
     let (outs, g) = shard_blocks(model, n, shards, ids, |m, r| {
-        let (st, g, w) = one(m, &mb.rows(r));
+        // one block is the whole minibatch: no copy of its rows
+        let (st, g, w) = if r.len() == n {
+            one(m, mb)
+        } else {
+            one(m, &mb.rows(r))
+        };
         ((st, w), g)
     });
     let mut st = LossStats::default();
