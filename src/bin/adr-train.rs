@@ -83,6 +83,19 @@ fn find_config(p: &Path) -> PathBuf {
         .unwrap_or_else(|| p.to_path_buf())
 }
 
+/// The one planner of `text` (registry syntax), built; errors name `field`.
+fn build_expert(text: &str, field: &str) -> Result<Box<dyn adr::planner::PlannerFactory>> {
+    let specs = adr::agents::parse_planner_texts(&[text]).context(field.to_string())?;
+    if specs.len() != 1 {
+        bail!("{field}: one planner expected, got {}", specs.len());
+    }
+    let mut registry = adr::agents::Registry::new(
+        adr::mcts::MctsConfig::default(),
+        adr::ppo::agent::checkpoint_net,
+    );
+    registry.build(&specs[0]).context(field.to_string())
+}
+
 /// `iters` whole training iterations (rollout + update) of `cfg`, writing no files.
 fn dry_run(cfg: &TrainConfig, iters: u64) -> Result<train::TrainSummary> {
     let opts = TrainOptions {
@@ -260,16 +273,7 @@ fn run(cli: Cli) -> Result<()> {
                 cfg.run_dir.display()
             );
         }
-        let specs =
-            adr::agents::parse_planner_texts(&[dc.expert.as_str()]).context("distill.expert")?;
-        if specs.len() != 1 {
-            bail!("distill.expert: one planner expected, got {}", specs.len());
-        }
-        let mut registry = adr::agents::Registry::new(
-            adr::mcts::MctsConfig::default(),
-            adr::ppo::agent::checkpoint_net,
-        );
-        let expert = registry.build(&specs[0]).context("distill.expert")?;
+        let expert = build_expert(&dc.expert, "distill.expert")?;
         eprintln!(
             "adr-train: distilling {} into {}",
             expert.label(),
@@ -287,6 +291,22 @@ fn run(cli: Cli) -> Result<()> {
         return Ok(());
     }
     eprintln!("adr-train: run directory {}", cfg.run_dir.display());
+    let expert = match &cfg.kickstart {
+        Some(k) => {
+            let x = build_expert(&k.expert, "kickstart.expert")?;
+            eprintln!(
+                "adr-train: kickstarting PPO with {} (weight {}, {})",
+                x.label(),
+                k.coef,
+                match k.coef_schedule {
+                    adr::ppo::LrSchedule::Constant => "constant",
+                    adr::ppo::LrSchedule::Linear => "decayed linearly to 0",
+                }
+            );
+            Some(x)
+        }
+        None => None,
+    };
     let opts = TrainOptions {
         resume,
         overwrite: cli.overwrite,
@@ -294,7 +314,7 @@ fn run(cli: Cli) -> Result<()> {
         stop: Some(stop),
         ..Default::default()
     };
-    let s = train::train(&cfg, &opts)?;
+    let s = train::train_kickstarted(&cfg, &opts, expert.as_deref())?;
     adr::outln!(
         "trained {} steps in {:.1} s ({:.0} steps/s this call); last rollout/visits_mean {:.2}; best eval/visits_mean {}",
         s.global_step,

@@ -214,6 +214,27 @@ impl VecEnv {
         &self.envs
     }
 
+    /// `f(env, item)` for each environment and its item of `items` (one per environment), on
+    /// rayon's threads: a read-only pass over the envs that needs a worker state per env (a
+    /// planner labelling each env's state, say). An env holds a lazily filled cache, so it is
+    /// `Send` but not `Sync`: each is lent to exactly one thread.
+    ///
+    /// # Panics
+    /// When `items` does not have one item per environment.
+    pub fn each_env_with<T: Send, R: Send>(
+        &mut self,
+        items: &mut [T],
+        f: impl Fn(&AdrEnv, &mut T) -> R + Sync,
+    ) -> Vec<R> {
+        assert_eq!(items.len(), self.envs.len(), "one item per environment");
+        use rayon::prelude::*;
+        self.envs
+            .par_iter_mut()
+            .zip(items.par_iter_mut())
+            .map(|(env, item)| f(env, item))
+            .collect()
+    }
+
     /// Step every environment with its action, in parallel; finished episodes auto-reset.
     ///
     /// The calling thread takes environments one at a time from the front of the batch and

@@ -365,6 +365,8 @@ pub struct TrainConfig {
     pub backend: BackendKind,
     /// Distil a search planner instead of running PPO (see [`crate::ppo::distill`]).
     pub distill: Option<crate::ppo::distill::DistillConfig>,
+    /// Add a search planner's choices to the PPO loss (see [`crate::ppo::kickstart`]).
+    pub kickstart: Option<crate::ppo::kickstart::KickstartConfig>,
     /// Warm start from a checkpoint.
     pub init: Option<InitConfig>,
 }
@@ -388,6 +390,7 @@ impl Default for TrainConfig {
             eval_scenarios: vec![Scenario::Nominal],
             backend: BackendKind::Flex,
             distill: None,
+            kickstart: None,
             init: None,
         }
     }
@@ -424,6 +427,16 @@ impl TrainConfig {
         self.env.validate("env.")?;
         if let Some(d) = &self.distill {
             d.validate()?;
+        }
+        if let Some(k) = &self.kickstart {
+            if self.distill.is_some() {
+                return Err(Error::config(
+                    "kickstart",
+                    "[distill] trains toward the expert alone and [kickstart] adds it to PPO's \
+                     loss: a config has one of them",
+                ));
+            }
+            k.validate()?;
         }
         let p = &self.ppo;
         let pos = |name: &str, v: f64| {

@@ -23,6 +23,7 @@ pub mod dist;
 pub mod distill;
 pub mod gae;
 pub mod host;
+pub mod kickstart;
 pub mod metrics;
 pub mod model;
 pub mod rollout;

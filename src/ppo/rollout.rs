@@ -12,6 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::env::VecEnv;
 use crate::ppo::dist::sample_row;
 use crate::ppo::gae::compute_gae;
+use crate::ppo::kickstart::{Labeller, NO_LABEL};
 use crate::ppo::model::ActorCritic;
 use crate::ppo::train::forward_cpu;
 use crate::ppo::update::{Minibatch, normalize};
@@ -35,6 +36,12 @@ pub struct RolloutBuffer {
     pub returns: Vec<f32>,
     /// Whether each env's current observation starts an episode.
     last_starts: Vec<bool>,
+    /// The expert's action per row when kickstarting ([`crate::ppo::kickstart`]), else empty.
+    labels: Vec<i64>,
+    /// Weight of the cross-entropy toward `labels` in this rollout's update.
+    pub label_coef: f32,
+    /// Share of the labelled rows whose sampled action was the expert's (NaN without labels).
+    pub agreement: f64,
 }
 
 impl RolloutBuffer {
@@ -56,6 +63,9 @@ impl RolloutBuffer {
             adv: vec![0.0; n],
             returns: vec![0.0; n],
             last_starts: vec![true; n_envs],
+            labels: Vec::new(),
+            label_coef: 0.0,
+            agreement: f64::NAN,
         }
     }
 
@@ -77,7 +87,10 @@ impl RolloutBuffer {
     }
 
     /// Fill the buffer with one rollout of `venv` under `model` (sampling with `rng`), record
-    /// finished episodes in `episodes`, and compute GAE(`gamma`, `lambda`).
+    /// finished episodes in `episodes`, and compute GAE(`gamma`, `lambda`). With `kick` (a
+    /// labeller and the run's rows before this rollout), every row is also labelled with the
+    /// expert's action in its state, before the policy's sampled action is stepped.
+    #[allow(clippy::too_many_arguments)]
     pub fn collect(
         &mut self,
         venv: &mut VecEnv,
@@ -86,12 +99,19 @@ impl RolloutBuffer {
         (gamma, lambda): (f32, f32),
         device: &Device,
         episodes: &mut EpisodeWindow,
+        mut kick: Option<(&mut Labeller, u64)>,
     ) {
         let (ne, os, na) = (self.n_envs, self.obs_size, self.n_actions);
         let mut actions = vec![0usize; ne];
+        self.labels.clear();
+        let mut agreed = 0usize;
         for s in 0..self.n_steps {
             let (logits, values) = forward_cpu(model, &venv.obs, ne, device);
             let base = s * ne;
+            if let Some((labeller, rows_before)) = kick.as_mut() {
+                let labels = labeller.label(venv, *rows_before + base as u64);
+                self.labels.extend(labels);
+            }
             self.obs[base * os..(base + ne) * os].copy_from_slice(&venv.obs);
             self.masks[base * na..(base + ne) * na].copy_from_slice(&venv.masks);
             for e in 0..ne {
@@ -101,6 +121,9 @@ impl RolloutBuffer {
                     rng,
                 );
                 actions[e] = a;
+                if self.labels.get(base + e) == Some(&(a as i64)) {
+                    agreed += 1;
+                }
                 self.actions[base + e] = a as i64;
                 self.log_probs[base + e] = lp;
                 self.values[base + e] = values[e];
@@ -120,6 +143,12 @@ impl RolloutBuffer {
                 episodes.push(st.reward, st.length, st.visits);
             }
         }
+        let labelled = self.labels.iter().filter(|&&l| l != NO_LABEL).count();
+        self.agreement = if labelled == 0 {
+            f64::NAN
+        } else {
+            agreed as f64 / labelled as f64
+        };
         let (_, last_values) = forward_cpu(model, &venv.obs, ne, device);
         compute_gae(
             &self.rewards,
@@ -168,6 +197,8 @@ impl RolloutBuffer {
             old_values: Vec::with_capacity(rows.len()),
             advantages: Vec::with_capacity(rows.len()),
             returns: Vec::with_capacity(rows.len()),
+            labels: Vec::new(),
+            label_coef: self.label_coef,
         };
         for &i in rows {
             mb.obs.extend_from_slice(&self.obs[i * os..(i + 1) * os]);
@@ -178,6 +209,9 @@ impl RolloutBuffer {
             mb.old_values.push(self.values[i]);
             mb.advantages.push(self.adv[i]);
             mb.returns.push(self.returns[i]);
+            if !self.labels.is_empty() {
+                mb.labels.push(self.labels[i]);
+            }
         }
         if normalize_adv && mb.len() > 1 {
             normalize(&mut mb.advantages);

@@ -15,11 +15,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::{AdrEnv, DebrisField, RngState, Scenario, VecEnv, VecEnvSnapshot, case_seed};
 use crate::error::{Error, Result, write_atomic};
+use crate::planner::PlannerFactory;
 use crate::ppo::checkpoint::{self, Meta};
 use crate::ppo::config::{
     AUTO_REUSE_PER_SHARD, AUTO_REUSE_PER_SPLIT_SHARD, EVAL_SEED_BASE, GradShards, TrainConfig,
 };
 use crate::ppo::dist::argmax_row;
+use crate::ppo::kickstart::Labeller;
 use crate::ppo::metrics::{MetricsWriter, progress_message};
 use crate::ppo::model::ActorCritic;
 use crate::ppo::rollout::{EpisodeWindow, RolloutBuffer};
@@ -95,14 +97,28 @@ pub struct IterationLog {
     pub loss: f64,
     /// time/fps.
     pub fps: f64,
+    /// The kickstarting figures, when the run has a `[kickstart]` section.
+    pub kickstart: Option<KickstartLog>,
+}
+
+/// One iteration's kickstarting figures ([`crate::ppo::kickstart`]).
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct KickstartLog {
+    /// train/kickstart_coef: the cross-entropy's weight this iteration.
+    pub coef: f64,
+    /// train/kickstart_loss: the mean cross-entropy toward the expert's labels.
+    pub loss: f64,
+    /// rollout/expert_agreement: share of the rollout's rows whose sampled action was the
+    /// expert's.
+    pub agreement: f64,
 }
 
 impl IterationLog {
     /// Every logged metric with its name, in `metrics.csv`'s column order: the one table the
     /// CSV header, the CSV rows and the TensorBoard scalars are all written from. NaN means
     /// "not measured this iteration" (an empty CSV cell, no TensorBoard point).
-    pub fn fields(&self) -> [(&'static str, f64); 14] {
-        [
+    pub fn fields(&self) -> Vec<(&'static str, f64)> {
+        let mut f = vec![
             ("step", self.step as f64),
             ("rollout/ep_rew_mean", self.ep_rew_mean),
             ("rollout/ep_len_mean", self.ep_len_mean),
@@ -120,12 +136,25 @@ impl IterationLog {
             ("train/learning_rate", self.learning_rate),
             ("train/loss", self.loss),
             ("time/fps", self.fps),
-        ]
+        ];
+        // a kickstarted run's three columns come last, so a plain run's table is SB3's
+        if let Some(k) = &self.kickstart {
+            f.extend([
+                ("train/kickstart_coef", k.coef),
+                ("train/kickstart_loss", k.loss),
+                ("rollout/expert_agreement", k.agreement),
+            ]);
+        }
+        f
     }
 
-    /// The column names of [`Self::fields`].
-    pub fn columns() -> [&'static str; 14] {
-        IterationLog::default().fields().map(|(name, _)| name)
+    /// The column names of [`Self::fields`], for a run with or without kickstarting.
+    pub fn columns(kickstart: bool) -> Vec<&'static str> {
+        let log = IterationLog {
+            kickstart: kickstart.then(KickstartLog::default),
+            ..IterationLog::default()
+        };
+        log.fields().into_iter().map(|(name, _)| name).collect()
     }
 
     /// The fields the progress line shows, with their labels.
@@ -162,6 +191,7 @@ impl IterationLog {
             learning_rate,
             loss: m.loss,
             fps: buf.len() as f64 / started.elapsed().as_secs_f64(),
+            kickstart: None,
         }
     }
 }
@@ -379,7 +409,34 @@ pub fn write_run_config(cfg: &TrainConfig) -> Result<()> {
 /// Invalid config, I/O, a corrupt checkpoint on resume, or [`Error::NonFinite`] when the loss or
 /// the parameters stop being finite (the last good checkpoint is kept).
 pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
+    train_kickstarted(cfg, opts, None)
+}
+
+/// [`train`], with the expert planner of the config's `[kickstart]` section (built by the
+/// caller from `kickstart.expert`, e.g. with `adr-eval`'s registry as `adr-train` does).
+///
+/// # Errors
+/// As [`train`]; also a `[kickstart]` section without an expert, or an expert that cannot act
+/// on the env.
+pub fn train_kickstarted(
+    cfg: &TrainConfig,
+    opts: &TrainOptions,
+    expert: Option<&dyn PlannerFactory>,
+) -> Result<TrainSummary> {
     let derived = cfg.validate()?;
+    let mut labeller = match (&cfg.kickstart, expert) {
+        (None, _) => None,
+        (Some(_), None) => {
+            return Err(Error::config(
+                "kickstart.expert",
+                "a kickstarted run needs its expert planner built (adr-train builds it)",
+            ));
+        }
+        (Some(_), Some(x)) => {
+            x.check(&cfg.env)?;
+            Some(Labeller::new(x, cfg.ppo.n_envs))
+        }
+    };
     let device = crate::ppo::device(cfg.backend)?;
     let ad = device.clone().autodiff();
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
@@ -397,6 +454,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
         cfg.policy.observation,
     )?;
     let mut state = TrainerState::fresh(&rng, &venv);
+    let columns = IterationLog::columns(labeller.is_some());
     // held until this call returns: a second trainer on the directory is refused
     let _lock = if opts.dry {
         None
@@ -410,7 +468,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
             checkpoint::load_resumable(&run_dir.join("latest"), &cfg.policy, &cfg.env, &ad, optim)?;
         rng = state.rng.restore()?;
         venv.restore(&state.venv)?;
-        run_dir::repair_for_resume(&run_dir, state.global_step, &IterationLog::columns())?;
+        run_dir::repair_for_resume(&run_dir, state.global_step, &columns)?;
         if run_cfg.total_steps != cfg.total_steps {
             write_run_config(cfg)?;
         }
@@ -426,7 +484,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
     let mut metrics = if opts.dry {
         None
     } else {
-        Some(MetricsWriter::open(&run_dir, &IterationLog::columns())?)
+        Some(MetricsWriter::open(&run_dir, &columns)?)
     };
     let bar = opts
         .progress
@@ -455,9 +513,16 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
             p.learning_rate,
             1.0 - state.global_step as f64 / cfg.total_steps as f64,
         );
-        // 2. collect a rollout with the non-autodiff copy
+        // 2. collect a rollout with the non-autodiff copy (its states labelled by the
+        // kickstarting expert, whose loss weighs `coef` this iteration)
         let t0 = Instant::now();
         let gl = (p.gamma as f32, p.gae_lambda as f32);
+        let progress_remaining = 1.0 - state.global_step as f64 / cfg.total_steps as f64;
+        let kick_coef = cfg
+            .kickstart
+            .as_ref()
+            .map(|k| k.coef_at(progress_remaining));
+        buf.label_coef = kick_coef.unwrap_or(0.0) as f32;
         buf.collect(
             &mut venv,
             &model.valid(),
@@ -465,6 +530,7 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
             gl,
             &device,
             &mut state.episodes,
+            labeller.as_mut().map(|l| (l, state.global_step)),
         );
         state.global_step += n as u64;
         t_roll += t0.elapsed().as_secs_f64();
@@ -487,6 +553,11 @@ pub fn train(cfg: &TrainConfig, opts: &TrainOptions) -> Result<TrainSummary> {
         iters_this_call += 1;
         // 4. log
         last = IterationLog::new(state.global_step, &state.episodes, &upd, &buf, lr, t_iter);
+        last.kickstart = kick_coef.map(|coef| KickstartLog {
+            coef,
+            loss: upd.mean.kickstart_loss,
+            agreement: buf.agreement,
+        });
         let done = state.global_step >= cfg.total_steps;
         // 5. evaluate on the held-out fields; a new best is written to best/
         let eval_due =

@@ -10,6 +10,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::error::{Error, Result};
 use crate::ppo::config::PpoConfig;
 use crate::ppo::dist::{entropy, masked_log_probs};
+use crate::ppo::kickstart::NO_LABEL;
 use crate::ppo::model::{ActorCritic, MlpActorCritic};
 use crate::ppo::rollout::RolloutBuffer;
 
@@ -43,6 +44,11 @@ pub struct Minibatch {
     pub advantages: Vec<f32>,
     /// Returns `[n]`.
     pub returns: Vec<f32>,
+    /// The expert's action per row `[n]` when kickstarting ([`crate::ppo::kickstart`];
+    /// [`NO_LABEL`] where it chose none), else empty.
+    pub labels: Vec<i64>,
+    /// Weight of the cross-entropy toward `labels` in the loss.
+    pub label_coef: f32,
 }
 
 impl Minibatch {
@@ -85,6 +91,8 @@ pub struct Loss {
     pub approx_kl: Tensor<1>,
     /// Fraction of |r − 1| > clip.
     pub clip_fraction: Tensor<1>,
+    /// Cross-entropy toward the expert's labels (kickstarting; its weight is in `total`).
+    pub kickstart: Option<Tensor<1>>,
 }
 
 /// Scalars of a [`Loss`].
@@ -102,6 +110,8 @@ pub struct LossStats {
     pub approx_kl: f64,
     /// Clip fraction.
     pub clip_fraction: f64,
+    /// Cross-entropy toward the expert's labels (0 without kickstarting).
+    pub kickstart_loss: f64,
 }
 
 impl LossStats {
@@ -113,20 +123,23 @@ impl LossStats {
         self.entropy_loss += w * o.entropy_loss;
         self.approx_kl += w * o.approx_kl;
         self.clip_fraction += w * o.clip_fraction;
+        self.kickstart_loss += w * o.kickstart_loss;
     }
 }
 
 impl Loss {
-    /// Read the scalars (one device read for all six).
+    /// Read the scalars (one device read for all).
     pub fn stats(&self) -> LossStats {
-        let v = scalars(vec![
+        let mut parts = vec![
             self.total.clone().detach(),
             self.policy_gradient.clone().detach(),
             self.value.clone().detach(),
             self.entropy.clone().detach(),
             self.approx_kl.clone(),
             self.clip_fraction.clone(),
-        ]);
+        ];
+        parts.extend(self.kickstart.clone().map(|k| k.detach()));
+        let v = scalars(parts);
         LossStats {
             loss: v[0] as f64,
             policy_gradient_loss: v[1] as f64,
@@ -134,6 +147,7 @@ impl Loss {
             entropy_loss: v[3] as f64,
             approx_kl: v[4] as f64,
             clip_fraction: v[5] as f64,
+            kickstart_loss: v.get(6).map_or(0.0, |&k| k as f64),
         }
     }
 }
@@ -149,6 +163,24 @@ pub struct PolicyTerms {
     pub approx_kl: Tensor<1>,
     /// Fraction of |r − 1| > clip.
     pub clip_fraction: Tensor<1>,
+    /// Cross-entropy toward the minibatch's labels, when it has them.
+    pub kickstart: Option<Tensor<1>>,
+}
+
+/// The mean of −log π(label | s) over the rows with a label, from the masked log-probabilities
+/// `[n, A]` (rows without one weigh nothing).
+pub fn label_cross_entropy(lp_all: Tensor<2>, labels: &[i64], device: &Device) -> Tensor<1> {
+    let n = labels.len();
+    let labelled = labels.iter().filter(|&&l| l != NO_LABEL).count().max(1);
+    let idx: Vec<i64> = labels.iter().map(|&l| l.max(0)).collect();
+    let none: Vec<bool> = labels.iter().map(|&l| l == NO_LABEL).collect();
+    let idx = Tensor::<2, Int>::from_data(TensorData::new(idx, [n, 1]), device);
+    let none = Tensor::<1, Bool>::from_data(TensorData::new(none, [n]), device);
+    let lp = lp_all
+        .gather(1, idx)
+        .flatten::<1>(0, 1)
+        .mask_fill(none, 0.0);
+    lp.sum().neg().div_scalar(labelled as f32)
 }
 
 /// The policy's terms from its logits `[n, A]` on a minibatch.
@@ -167,6 +199,8 @@ pub fn policy_terms(
     let adv = f1(&mb.advantages);
 
     let lp_all = masked_log_probs(logits, valid.clone()); // [n, A]
+    let kickstart =
+        (!mb.labels.is_empty()).then(|| label_cross_entropy(lp_all.clone(), &mb.labels, device));
     let lp = lp_all.clone().gather(1, actions).flatten::<1>(0, 1); // [n]
     let ent = entropy(lp_all, valid); // [n]
     let log_ratio = lp - old_lp;
@@ -184,6 +218,7 @@ pub fn policy_terms(
         entropy: el,
         approx_kl,
         clip_fraction,
+        kickstart,
     }
 }
 
@@ -222,9 +257,12 @@ pub fn loss_from_outputs(
 ) -> Loss {
     let pt = policy_terms(logits, mb, clip_range, device);
     let vl = value_term(values, mb, cfg, device);
-    let total = pt.policy_gradient.clone()
+    let mut total = pt.policy_gradient.clone()
         + pt.entropy.clone().mul_scalar(cfg.ent_coef as f32)
         + vl.clone().mul_scalar(cfg.vf_coef as f32);
+    if let Some(k) = &pt.kickstart {
+        total = total + k.clone().mul_scalar(mb.label_coef);
+    }
     Loss {
         total,
         policy_gradient: pt.policy_gradient,
@@ -232,6 +270,7 @@ pub fn loss_from_outputs(
         entropy: pt.entropy,
         approx_kl: pt.approx_kl,
         clip_fraction: pt.clip_fraction,
+        kickstart: pt.kickstart,
     }
 }
 
@@ -281,13 +320,18 @@ fn split_grads(
     let ((pi, mut gp), (vl, mut gv)) = rayon::join(
         || {
             let pt = policy_terms(m.logits(obs_tensor(mb, device)), mb, clip_range, device);
-            let loss = pt.policy_gradient.clone() + pt.entropy.clone().mul_scalar(ent_coef);
-            let v = scalars(vec![
+            let mut loss = pt.policy_gradient.clone() + pt.entropy.clone().mul_scalar(ent_coef);
+            if let Some(k) = &pt.kickstart {
+                loss = loss + k.clone().mul_scalar(mb.label_coef);
+            }
+            let mut parts = vec![
                 pt.policy_gradient.detach(),
                 pt.entropy.detach(),
                 pt.approx_kl,
                 pt.clip_fraction,
-            ]);
+            ];
+            parts.extend(pt.kickstart.map(|k| k.detach()));
+            let v = scalars(parts);
             (
                 v,
                 GradientsParams::from_grads(loss.mul_scalar(w).backward(), &m.pi),
@@ -306,8 +350,12 @@ fn split_grads(
         by_rank!(r, add_grad(&mut gp, &mut gv, id));
     }
     let (pg, el) = (pi[0], pi[1]);
-    // the total as the summed tensor computes it, in f32: (pg + el·c_e) + vl·c_v
-    let total = (pg + el * ent_coef) + vl * vf_coef;
+    // the total as the summed tensor computes it, in f32: (pg + el·c_e) + vl·c_v (+ ks·c_k)
+    let mut total = (pg + el * ent_coef) + vl * vf_coef;
+    let kickstart_loss = pi.get(4).copied();
+    if let Some(k) = kickstart_loss {
+        total += k * mb.label_coef;
+    }
     let st = LossStats {
         loss: total as f64,
         policy_gradient_loss: pg as f64,
@@ -315,6 +363,7 @@ fn split_grads(
         entropy_loss: el as f64,
         approx_kl: pi[2] as f64,
         clip_fraction: pi[3] as f64,
+        kickstart_loss: kickstart_loss.map_or(0.0, f64::from),
     };
     (st, gp)
 }
@@ -349,7 +398,13 @@ impl Minibatch {
             old_log_probs: self.old_log_probs[r.clone()].to_vec(),
             old_values: self.old_values[r.clone()].to_vec(),
             advantages: self.advantages[r.clone()].to_vec(),
-            returns: self.returns[r].to_vec(),
+            returns: self.returns[r.clone()].to_vec(),
+            labels: if self.labels.is_empty() {
+                Vec::new()
+            } else {
+                self.labels[r].to_vec()
+            },
+            label_coef: self.label_coef,
         }
     }
 }
@@ -528,6 +583,7 @@ pub fn ppo_update(
         entropy_loss: sum.entropy_loss / k,
         approx_kl: sum.approx_kl / k,
         clip_fraction: sum.clip_fraction / k,
+        kickstart_loss: sum.kickstart_loss / k,
     };
     let approx_kl = kls.iter().sum::<f64>() / kls.len().max(1) as f64;
     Ok((
@@ -607,6 +663,7 @@ mod tests {
             old_values: vec![0.0, 0.0],
             advantages: vec![1.0, -2.0],
             returns: vec![1.5, 0.5],
+            ..Default::default()
         };
         let cfg = PpoConfig {
             ent_coef: 0.01,
@@ -648,6 +705,44 @@ mod tests {
         close(l.loss, pg + 0.01 * el + 0.5 * vl, "total");
         close(l.approx_kl, kl, "kl");
         close(l.clip_fraction, cf, "clip fraction");
+        assert_eq!(l.kickstart_loss, 0.0);
+
+        // kickstarting: row 0 labelled with action 1, row 1 without a label (it weighs nothing),
+        // weight 0.5 in the total
+        let logits = Tensor::<2>::from_data(
+            TensorData::new(vec![0.0f32, 1.0, 2.0, 1.0, 0.0, 9.0], [2, 3]),
+            &d,
+        );
+        let values = Tensor::<1>::from_data(TensorData::new(vec![0.5f32, -0.5], [2]), &d);
+        let kicked = Minibatch {
+            labels: vec![1, NO_LABEL],
+            label_coef: 0.5,
+            ..mb.clone()
+        };
+        let k = loss_from_outputs(logits, values, &kicked, &cfg, 0.2, &d).stats();
+        let ce = -(1.0 - lse0);
+        close(k.kickstart_loss, ce, "kickstart cross-entropy");
+        close(
+            k.loss,
+            pg + 0.01 * el + 0.5 * vl + 0.5 * ce,
+            "kickstarted total",
+        );
+        close(k.policy_gradient_loss, pg, "pg unchanged");
+        // both rows labelled: the mean over the two (row 1's label 1 is valid there)
+        let both = Minibatch {
+            labels: vec![1, 1],
+            ..kicked
+        };
+        let lp = masked_log_probs(
+            Tensor::<2>::from_data(
+                TensorData::new(vec![0.0f32, 1.0, 2.0, 1.0, 0.0, 9.0], [2, 3]),
+                &d,
+            ),
+            Tensor::<2, Bool>::from_data(TensorData::new(both.masks.clone(), [2, 3]), &d),
+        );
+        let v: f32 = label_cross_entropy(lp, &both.labels, &d).into_scalar();
+        let v = v as f64;
+        close(v, (-(1.0 - lse0) - (0.0 - lse1)) / 2.0, "two labels");
     }
 
     #[test]
@@ -721,6 +816,7 @@ mod tests {
             old_values: (0..n).map(|_| rng.random::<f32>()).collect(),
             advantages: (0..n).map(|_| rng.random::<f32>() - 0.5).collect(),
             returns: (0..n).map(|_| rng.random::<f32>()).collect(),
+            ..Default::default()
         };
         normalize(&mut mb.advantages);
         mb

@@ -697,3 +697,94 @@ fn every_shipped_checkpoint_loads_and_acts() {
     }
     assert!(n >= 11, "{n} checkpoints");
 }
+
+/// Kickstarting (`[kickstart]`): the cross-entropy toward the expert's labels, added to the PPO
+/// loss, is what pulls the policy toward the expert (the same run with weight 0 labels the same
+/// way and moves far less); a kickstarted run resumes bit for bit (its labels are fresh searches,
+/// seeded by the row); metrics.csv gains the three kickstart columns; a kickstarted config
+/// without its expert is refused by name.
+#[test]
+fn kickstarting_pulls_the_policy_toward_its_expert_and_resumes_exactly() {
+    use adr::baselines::{Greedy, Score};
+    use adr::planner::FnFactory;
+    use adr::ppo::kickstart::KickstartConfig;
+    use adr::ppo::train::train_kickstarted;
+    let expert = FnFactory::new("greedy-ratio", || Box::new(Greedy(Score::Ratio)));
+    let root = tempfile::tempdir().unwrap();
+    let kicked = |dir: &str, coef: f64| {
+        let mut c = tiny(&root.path().join(dir));
+        c.ppo.ent_coef = 0.0;
+        c.kickstart = Some(KickstartConfig {
+            expert: "greedy-ratio".into(),
+            coef,
+            coef_schedule: adr::ppo::LrSchedule::Constant,
+        });
+        c
+    };
+    let opts = TrainOptions::default();
+    let csv_column = |dir: &str, name: &str| -> Vec<f64> {
+        let text = std::fs::read_to_string(root.path().join(dir).join("metrics.csv")).unwrap();
+        let mut lines = text.lines();
+        let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let i = head.iter().position(|h| *h == name).expect(name);
+        lines
+            .map(|l| l.split(',').nth(i).unwrap().parse().unwrap())
+            .collect()
+    };
+    train_kickstarted(&kicked("on", 5.0), &opts, Some(&expert)).unwrap();
+    train_kickstarted(&kicked("off", 0.0), &opts, Some(&expert)).unwrap();
+    let (on, off) = (
+        csv_column("on", "train/kickstart_loss"),
+        csv_column("off", "train/kickstart_loss"),
+    );
+    assert_eq!(on.len(), 8);
+    // both start from the same weights, so their first rollouts are labelled alike
+    assert!((on[0] - off[0]).abs() < 0.5, "{on:?} {off:?}");
+    let drop = |v: &[f64]| v[0] - v[v.len() - 1];
+    assert!(
+        drop(&on) > 0.3 && drop(&on) > 3.0 * drop(&off).max(0.0),
+        "cross-entropy toward the expert, weight 5: {on:?}; weight 0: {off:?}"
+    );
+    let agree = csv_column("on", "rollout/expert_agreement");
+    assert!(agree[7] > agree[0] + 0.1, "{agree:?}");
+    assert_eq!(csv_column("on", "train/kickstart_coef"), vec![5.0; 8]);
+
+    // exact resume
+    let full = train_kickstarted(&kicked("full", 2.0), &opts, Some(&expert)).unwrap();
+    let part = kicked("part", 2.0);
+    train_kickstarted(
+        &part,
+        &TrainOptions {
+            max_iterations: Some(3),
+            ..Default::default()
+        },
+        Some(&expert),
+    )
+    .unwrap();
+    let cfg = adr::ppo::train::read_run_config(&part.run_dir).unwrap();
+    assert_eq!(cfg.kickstart, part.kickstart);
+    let rest = train_kickstarted(
+        &cfg,
+        &TrainOptions {
+            resume: true,
+            ..Default::default()
+        },
+        Some(&expert),
+    )
+    .unwrap();
+    assert_eq!(
+        params(&rest.model),
+        params(&full.model),
+        "resumed weights differ"
+    );
+    assert_eq!(
+        csv_column("part", "train/kickstart_loss"),
+        csv_column("full", "train/kickstart_loss")
+    );
+
+    let e = train(&kicked("none", 1.0), &opts)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("kickstart.expert"), "{e}");
+}
