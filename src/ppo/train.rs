@@ -158,9 +158,11 @@ impl IterationLog {
     }
 
     /// The fields the progress line shows, with their labels.
-    pub const PROGRESS: [(&'static str, &'static str); 2] = [
+    /// (The expert's agreement shows only in a kickstarted run, whose table has it.)
+    pub const PROGRESS: [(&'static str, &'static str); 3] = [
         ("rollout/visits_mean", "visits"),
         ("eval/visits_mean", "eval"),
+        ("rollout/expert_agreement", "expert"),
     ];
 
     /// The log of the iteration that ended at `step` (not evaluated): the episode window's
