@@ -4,7 +4,7 @@
 //! With a `[kickstart]` section, every state of every rollout, the policy's own (DAgger-style:
 //! the states it visits, not the expert's), is labelled with the action the expert planner
 //! chooses there, and the PPO loss of each minibatch gains `coef × CE`, the cross-entropy of the
-//! masked policy toward those labels (the mean of −log π(label | s) over the labelled rows).
+//! masked policy toward those labels (the mean of −log π(label | s) over the minibatch's rows).
 //! `coef` follows `coef_schedule` over the run (`linear`: down to 0 at `total_steps`, so PPO's
 //! own objective takes over, as the paper anneals its distillation weight).
 //!
@@ -73,7 +73,7 @@ impl KickstartConfig {
 }
 
 /// A label's value where the expert chose nothing (it never happens on a live env; such a row
-/// weighs nothing in the cross-entropy).
+/// counts 0 in the cross-entropy, a mean over all rows).
 pub const NO_LABEL: i64 = -1;
 
 /// One expert instance per env of the vectorized env.

@@ -167,11 +167,11 @@ pub struct PolicyTerms {
     pub kickstart: Option<Tensor<1>>,
 }
 
-/// The mean of −log π(label | s) over the rows with a label, from the masked log-probabilities
-/// `[n, A]` (rows without one weigh nothing).
+/// The mean over the rows of −log π(label | s), from the masked log-probabilities `[n, A]`; a
+/// row without a label counts 0. A mean over all rows, so the blocks of a sharded gradient,
+/// each weighed by its share of the rows, sum to the whole minibatch's term.
 pub fn label_cross_entropy(lp_all: Tensor<2>, labels: &[i64], device: &Device) -> Tensor<1> {
     let n = labels.len();
-    let labelled = labels.iter().filter(|&&l| l != NO_LABEL).count().max(1);
     let idx: Vec<i64> = labels.iter().map(|&l| l.max(0)).collect();
     let none: Vec<bool> = labels.iter().map(|&l| l == NO_LABEL).collect();
     let idx = Tensor::<2, Int>::from_data(TensorData::new(idx, [n, 1]), device);
@@ -180,7 +180,7 @@ pub fn label_cross_entropy(lp_all: Tensor<2>, labels: &[i64], device: &Device) -
         .gather(1, idx)
         .flatten::<1>(0, 1)
         .mask_fill(none, 0.0);
-    lp.sum().neg().div_scalar(labelled as f32)
+    lp.sum().neg().div_scalar(n as f32)
 }
 
 /// The policy's terms from its logits `[n, A]` on a minibatch.
@@ -707,7 +707,7 @@ mod tests {
         close(l.clip_fraction, cf, "clip fraction");
         assert_eq!(l.kickstart_loss, 0.0);
 
-        // kickstarting: row 0 labelled with action 1, row 1 without a label (it weighs nothing),
+        // kickstarting: row 0 labelled with action 1, row 1 without a label (it counts 0),
         // weight 0.5 in the total
         let logits = Tensor::<2>::from_data(
             TensorData::new(vec![0.0f32, 1.0, 2.0, 1.0, 0.0, 9.0], [2, 3]),
@@ -720,7 +720,7 @@ mod tests {
             ..mb.clone()
         };
         let k = loss_from_outputs(logits, values, &kicked, &cfg, 0.2, &d).stats();
-        let ce = -(1.0 - lse0);
+        let ce = -(1.0 - lse0) / 2.0;
         close(k.kickstart_loss, ce, "kickstart cross-entropy");
         close(
             k.loss,
@@ -885,30 +885,50 @@ mod tests {
         let d = dev().autodiff();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         let model = ActorCritic::new(&PolicyConfig::default(), 50, &mut rng, &d).unwrap();
-        let mb = random_minibatch(37, &mut rng); // odd n: unequal blocks
+        let plain = random_minibatch(37, &mut rng); // odd n: unequal blocks
+        // the same rows kickstarted: each row's first valid action as its label, row 5 without
+        let na = plain.masks.len() / plain.len();
+        let labels = (0..plain.len())
+            .map(|i| match i {
+                5 => NO_LABEL,
+                _ => plain.masks[i * na..(i + 1) * na]
+                    .iter()
+                    .position(|&v| v)
+                    .unwrap() as i64,
+            })
+            .collect();
+        let kicked = Minibatch {
+            labels,
+            label_coef: 0.7,
+            ..plain.clone()
+        };
         let cfg = PpoConfig {
             ent_coef: 0.01,
             ..Default::default()
         };
         let ids = param_ids(&model);
-        let (s1, g1) = sharded_grads(&model, &mb, 1, &ids, &cfg, 0.2, &d);
-        for shards in [2usize, 3] {
-            let (s2, g2) = sharded_grads(&model, &mb, shards, &ids, &cfg, 0.2, &d);
-            for (a, b) in [
-                (s1.loss, s2.loss),
-                (s1.policy_gradient_loss, s2.policy_gradient_loss),
-                (s1.value_loss, s2.value_loss),
-                (s1.entropy_loss, s2.entropy_loss),
-                (s1.approx_kl, s2.approx_kl),
-                (s1.clip_fraction, s2.clip_fraction),
-            ] {
-                assert!((a - b).abs() < 1e-5, "{shards} shards: {a} vs {b}");
-            }
-            for &(id, r) in &ids {
-                let (a, b) = (grad_vec(&g1, id, r), grad_vec(&g2, id, r));
-                let scale = a.iter().fold(1e-6f32, |m, x| m.max(x.abs()));
-                for (x, y) in a.iter().zip(&b) {
-                    assert!((x - y).abs() <= 1e-4 * scale, "{shards} shards: {x} vs {y}");
+        for mb in [plain, kicked] {
+            let (s1, g1) = sharded_grads(&model, &mb, 1, &ids, &cfg, 0.2, &d);
+            assert_eq!(s1.kickstart_loss > 0.0, !mb.labels.is_empty());
+            for shards in [2usize, 3] {
+                let (s2, g2) = sharded_grads(&model, &mb, shards, &ids, &cfg, 0.2, &d);
+                for (a, b) in [
+                    (s1.loss, s2.loss),
+                    (s1.policy_gradient_loss, s2.policy_gradient_loss),
+                    (s1.value_loss, s2.value_loss),
+                    (s1.entropy_loss, s2.entropy_loss),
+                    (s1.approx_kl, s2.approx_kl),
+                    (s1.clip_fraction, s2.clip_fraction),
+                    (s1.kickstart_loss, s2.kickstart_loss),
+                ] {
+                    assert!((a - b).abs() < 1e-5, "{shards} shards: {a} vs {b}");
+                }
+                for &(id, r) in &ids {
+                    let (a, b) = (grad_vec(&g1, id, r), grad_vec(&g2, id, r));
+                    let scale = a.iter().fold(1e-6f32, |m, x| m.max(x.abs()));
+                    for (x, y) in a.iter().zip(&b) {
+                        assert!((x - y).abs() <= 1e-4 * scale, "{shards} shards: {x} vs {y}");
+                    }
                 }
             }
         }
