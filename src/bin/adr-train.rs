@@ -96,6 +96,22 @@ fn build_expert(text: &str, field: &str) -> Result<Box<dyn adr::planner::Planner
     registry.build(&specs[0]).context(field.to_string())
 }
 
+/// The checkpoint directory an expert planner's `policy=` names, with the SHA-256 of its
+/// weights as its `meta.json` records it (`None`: no checkpoint, or one without a hash).
+fn expert_weights_sha256(text: &str) -> Result<Option<(PathBuf, String)>> {
+    let specs = adr::agents::parse_planner_texts(&[text]).context("kickstart.expert")?;
+    let Some((_, path)) = specs
+        .iter()
+        .flat_map(|s| &s.params)
+        .find(|(k, _)| k == "policy")
+    else {
+        return Ok(None);
+    };
+    let dir = adr::ppo::checkpoint::resolve(Path::new(path)).context("kickstart.expert")?;
+    let meta = adr::ppo::checkpoint::read_meta(&dir).context("kickstart.expert")?;
+    Ok((!meta.model_sha256.is_empty()).then_some((dir, meta.model_sha256)))
+}
+
 /// `iters` whole training iterations (rollout + update) of `cfg`, writing no files.
 fn dry_run(cfg: &TrainConfig, iters: u64) -> Result<train::TrainSummary> {
     let opts = TrainOptions {
@@ -291,6 +307,20 @@ fn run(cli: Cli) -> Result<()> {
         return Ok(());
     }
     eprintln!("adr-train: run directory {}", cfg.run_dir.display());
+    if let Some(k) = cfg.kickstart.as_mut() {
+        // the expert's weights: recorded when the run starts, the same ones on resume
+        let got = expert_weights_sha256(&k.expert)?;
+        match (&k.expert_sha256, got) {
+            (Some(want), Some((dir, got))) if *want != got => bail!(
+                "kickstart.expert_sha256: the expert's checkpoint {} holds weights {got}, this \
+                 run {} with {want}: restore that checkpoint, or start a new run",
+                dir.display(),
+                if resume { "was started" } else { "is pinned" }
+            ),
+            (None, Some((_, got))) if !resume => k.expert_sha256 = Some(got),
+            _ => {}
+        }
+    }
     let expert = match &cfg.kickstart {
         Some(k) => {
             let x = build_expert(&k.expert, "kickstart.expert")?;

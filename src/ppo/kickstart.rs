@@ -32,6 +32,11 @@ pub struct KickstartConfig {
     pub coef: f64,
     /// `constant`, or `linear`: down to 0 at `total_steps`.
     pub coef_schedule: LrSchedule,
+    /// SHA-256 of the weights (`model.bpk`) of the checkpoint the expert reads (its `policy=`):
+    /// `adr-train` records it when a run starts and refuses to resume the run with other
+    /// weights there; given in a config, it pins the expert from the start.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub expert_sha256: Option<String>,
 }
 
 impl Default for KickstartConfig {
@@ -40,6 +45,7 @@ impl Default for KickstartConfig {
             expert: "rollout".into(),
             coef: 1.0,
             coef_schedule: LrSchedule::Linear,
+            expert_sha256: None,
         }
     }
 }

@@ -829,3 +829,63 @@ fn defaults_work_outside_the_repository_root() {
     let got = adr::ppo::TrainConfig::from_toml(&printed, d.path()).unwrap();
     assert_eq!(got, shipped);
 }
+
+/// A kickstarted run records the SHA-256 of its expert's checkpoint weights in its config.toml,
+/// and a config pinning other weights is refused, naming the setting.
+#[test]
+fn adr_train_records_and_checks_the_kickstart_experts_weights() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let d = tempfile::tempdir().unwrap();
+    let ck = "checkpoints/objectwise-randomized";
+    let config = |run: &str, pin: &str| {
+        let path = d.path().join(format!("{run}.toml"));
+        std::fs::write(
+            &path,
+            format!(
+                "seed = 1\ntotal_steps = 64\nrun_dir = {:?}\neval_every = 0\neval_episodes = 1\n\
+                 [policy]\nkind = \"objectwise\"\n[ppo]\nn_envs = 2\nn_steps = 32\nbatch_size = 64\n\
+                 n_epochs = 1\n[kickstart]\nexpert = \"policy-rollout:top_k=2,policy={ck}\"\n{pin}",
+                d.path().join(run)
+            ),
+        )
+        .unwrap();
+        path
+    };
+    let o = train_bin()
+        .current_dir(root)
+        .arg("--config")
+        .arg(config("fresh", ""))
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let recorded = adr::ppo::train::read_run_config(&d.path().join("fresh")).unwrap();
+    let want = adr::ppo::checkpoint::read_meta(&root.join(ck))
+        .unwrap()
+        .model_sha256;
+    assert!(!want.is_empty());
+    assert_eq!(
+        recorded.kickstart.unwrap().expert_sha256.as_deref(),
+        Some(want.as_str())
+    );
+    let o = train_bin()
+        .current_dir(root)
+        .arg("--config")
+        .arg(config(
+            "pinned",
+            &format!("expert_sha256 = \"{}\"\n", "0".repeat(64)),
+        ))
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        err.contains("kickstart.expert_sha256") && err.contains(&want),
+        "{err}"
+    );
+    assert!(
+        !d.path().join("pinned").exists(),
+        "a refused run writes nothing"
+    );
+}

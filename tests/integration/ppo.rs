@@ -718,6 +718,7 @@ fn kickstarting_pulls_the_policy_toward_its_expert_and_resumes_exactly() {
             expert: "greedy-ratio".into(),
             coef,
             coef_schedule: adr::ppo::LrSchedule::Constant,
+            expert_sha256: None,
         });
         c
     };
