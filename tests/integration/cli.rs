@@ -888,4 +888,42 @@ fn adr_train_records_and_checks_the_kickstart_experts_weights() {
         !d.path().join("pinned").exists(),
         "a refused run writes nothing"
     );
+
+    // a run whose expert's weights changed since it started is not resumed
+    let copy = d.path().join("expert");
+    std::fs::create_dir(&copy).unwrap();
+    for f in ["meta.json", "model.bpk"] {
+        std::fs::copy(root.join(ck).join(f), copy.join(f)).unwrap();
+    }
+    let text = std::fs::read_to_string(config("moved", "")).unwrap();
+    let path = d.path().join("moved.toml");
+    std::fs::write(&path, text.replace(ck, copy.to_str().unwrap())).unwrap();
+    let o = train_bin()
+        .arg("--config")
+        .arg(&path)
+        .arg("--quiet")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let resume = || {
+        train_bin()
+            .arg("--resume")
+            .arg(d.path().join("moved"))
+            .args(["--total-steps", "128", "--quiet"])
+            .output()
+            .unwrap()
+    };
+    let meta = std::fs::read_to_string(copy.join("meta.json")).unwrap();
+    std::fs::write(copy.join("meta.json"), meta.replace(&want, &"1".repeat(64))).unwrap();
+    let o = resume();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        err.contains("kickstart.expert_sha256") && err.contains("was started"),
+        "{err}"
+    );
+    // the same weights again: the run resumes
+    std::fs::write(copy.join("meta.json"), meta).unwrap();
+    let o = resume();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
