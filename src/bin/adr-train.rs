@@ -83,32 +83,39 @@ fn find_config(p: &Path) -> PathBuf {
         .unwrap_or_else(|| p.to_path_buf())
 }
 
-/// The one planner of `text` (registry syntax), built; errors name `field`.
-fn build_expert(text: &str, field: &str) -> Result<Box<dyn adr::planner::PlannerFactory>> {
-    let specs = adr::agents::parse_planner_texts(&[text]).context(field.to_string())?;
+/// The one planner of `text` (registry syntax); errors name `field`.
+fn expert_spec(text: &str, field: &str) -> Result<adr::agents::PlannerSpec> {
+    let mut specs = adr::agents::parse_planner_texts(&[text]).context(field.to_string())?;
     if specs.len() != 1 {
         bail!("{field}: one planner expected, got {}", specs.len());
     }
+    Ok(specs.remove(0))
+}
+
+/// The planner of `spec`, built by the registry; errors name `field`.
+fn build_expert(
+    spec: &adr::agents::PlannerSpec,
+    field: &str,
+) -> Result<Box<dyn adr::planner::PlannerFactory>> {
     let mut registry = adr::agents::Registry::new(
         adr::mcts::MctsConfig::default(),
         adr::ppo::agent::checkpoint_net,
     );
-    registry.build(&specs[0]).context(field.to_string())
+    registry.build(spec).context(field.to_string())
 }
 
-/// The checkpoint directory an expert planner's `policy=` names, with the SHA-256 of its
-/// weights as its `meta.json` records it (`None`: no checkpoint, or one without a hash).
-fn expert_weights_sha256(text: &str) -> Result<Option<(PathBuf, String)>> {
-    let specs = adr::agents::parse_planner_texts(&[text]).context("kickstart.expert")?;
-    let Some((_, path)) = specs
-        .iter()
-        .flat_map(|s| &s.params)
-        .find(|(k, _)| k == "policy")
-    else {
+/// The checkpoint directory the `policy=` of `spec` names, with the SHA-256 of its weights as
+/// its `meta.json` records it (`None`: no checkpoint, or one without a hash); errors name
+/// `field`.
+fn expert_weights_sha256(
+    spec: &adr::agents::PlannerSpec,
+    field: &str,
+) -> Result<Option<(PathBuf, String)>> {
+    let Some((_, path)) = spec.params.iter().find(|(k, _)| k == "policy") else {
         return Ok(None);
     };
-    let dir = adr::ppo::checkpoint::resolve(Path::new(path)).context("kickstart.expert")?;
-    let meta = adr::ppo::checkpoint::read_meta(&dir).context("kickstart.expert")?;
+    let dir = adr::ppo::checkpoint::resolve(Path::new(path)).context(field.to_string())?;
+    let meta = adr::ppo::checkpoint::read_meta(&dir).context(field.to_string())?;
     Ok((!meta.model_sha256.is_empty()).then_some((dir, meta.model_sha256)))
 }
 
@@ -289,7 +296,10 @@ fn run(cli: Cli) -> Result<()> {
                 cfg.run_dir.display()
             );
         }
-        let expert = build_expert(&dc.expert, "distill.expert")?;
+        let expert = build_expert(
+            &expert_spec(&dc.expert, "distill.expert")?,
+            "distill.expert",
+        )?;
         eprintln!(
             "adr-train: distilling {} into {}",
             expert.label(),
@@ -307,10 +317,14 @@ fn run(cli: Cli) -> Result<()> {
         return Ok(());
     }
     eprintln!("adr-train: run directory {}", cfg.run_dir.display());
+    let mut expert = None;
     if let Some(k) = cfg.kickstart.as_mut() {
+        let spec = expert_spec(&k.expert, "kickstart.expert")?;
         // the expert's weights: recorded when the run starts, the same ones on resume
-        let got = expert_weights_sha256(&k.expert)?;
-        match (&k.expert_sha256, got) {
+        match (
+            &k.expert_sha256,
+            expert_weights_sha256(&spec, "kickstart.expert")?,
+        ) {
             (Some(want), Some((dir, got))) if *want != got => bail!(
                 "kickstart.expert_sha256: the expert's checkpoint {} holds weights {got}, this \
                  run {} with {want}: restore that checkpoint, or start a new run",
@@ -320,23 +334,18 @@ fn run(cli: Cli) -> Result<()> {
             (None, Some((_, got))) if !resume => k.expert_sha256 = Some(got),
             _ => {}
         }
+        let x = build_expert(&spec, "kickstart.expert")?;
+        eprintln!(
+            "adr-train: kickstarting PPO with {} (weight {}, {})",
+            x.label(),
+            k.coef,
+            match k.coef_schedule {
+                adr::ppo::LrSchedule::Constant => "constant",
+                adr::ppo::LrSchedule::Linear => "decayed linearly to 0",
+            }
+        );
+        expert = Some(x);
     }
-    let expert = match &cfg.kickstart {
-        Some(k) => {
-            let x = build_expert(&k.expert, "kickstart.expert")?;
-            eprintln!(
-                "adr-train: kickstarting PPO with {} (weight {}, {})",
-                x.label(),
-                k.coef,
-                match k.coef_schedule {
-                    adr::ppo::LrSchedule::Constant => "constant",
-                    adr::ppo::LrSchedule::Linear => "decayed linearly to 0",
-                }
-            );
-            Some(x)
-        }
-        None => None,
-    };
     let opts = TrainOptions {
         resume,
         overwrite: cli.overwrite,

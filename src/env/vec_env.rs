@@ -214,7 +214,7 @@ impl VecEnv {
         &self.envs
     }
 
-    /// `f(env, item)` for each environment and its item of `items` (one per environment), on
+    /// `f(e, env, item)` for each environment `e` and its item of `items` (one per environment), on
     /// rayon's threads: a read-only pass over the envs that needs a worker state per env (a
     /// planner labelling each env's state, say). An env holds a lazily filled cache, so it is
     /// `Send` but not `Sync`: each is lent to exactly one thread.
@@ -224,14 +224,15 @@ impl VecEnv {
     pub fn each_env_with<T: Send, R: Send>(
         &mut self,
         items: &mut [T],
-        f: impl Fn(&AdrEnv, &mut T) -> R + Sync,
+        f: impl Fn(usize, &AdrEnv, &mut T) -> R + Sync,
     ) -> Vec<R> {
         assert_eq!(items.len(), self.envs.len(), "one item per environment");
         use rayon::prelude::*;
         self.envs
             .par_iter_mut()
             .zip(items.par_iter_mut())
-            .map(|(env, item)| f(env, item))
+            .enumerate()
+            .map(|(e, (env, item))| f(e, env, item))
             .collect()
     }
 

@@ -85,7 +85,6 @@ pub const NO_LABEL: i64 = -1;
 /// One expert instance per env of the vectorized env.
 pub struct Labeller {
     experts: Vec<Box<dyn Planner>>,
-    label: String,
 }
 
 impl Labeller {
@@ -93,27 +92,15 @@ impl Labeller {
     pub fn new(expert: &dyn PlannerFactory, n_envs: usize) -> Self {
         Labeller {
             experts: (0..n_envs).map(|_| expert.build()).collect(),
-            label: expert.label(),
         }
-    }
-
-    /// The expert's label (its registry text).
-    pub fn expert_label(&self) -> &str {
-        &self.label
     }
 
     /// The expert's action in the state of each env of `venv` (one per instance), searched
     /// afresh, the search of env `e` seeded with `first_row + e` (the row's index in the run);
     /// [`NO_LABEL`] where it chose none.
     pub fn label(&mut self, venv: &mut VecEnv, first_row: u64) -> Vec<i64> {
-        let mut slots: Vec<(u64, &mut Box<dyn Planner>)> = self
-            .experts
-            .iter_mut()
-            .enumerate()
-            .map(|(e, x)| (first_row + e as u64, x))
-            .collect();
-        venv.each_env_with(&mut slots, |env, (seed, x)| {
-            x.begin_episode(*seed);
+        venv.each_env_with(&mut self.experts, |e, env, x| {
+            x.begin_episode(first_row + e as u64);
             x.act(env).map_or(NO_LABEL, |a| a as i64)
         })
     }

@@ -511,15 +511,12 @@ pub fn train_kickstarted(
     {
         let t_iter = Instant::now();
         // 1. learning rate
-        let lr = p.lr_schedule.at(
-            p.learning_rate,
-            1.0 - state.global_step as f64 / cfg.total_steps as f64,
-        );
+        let progress_remaining = 1.0 - state.global_step as f64 / cfg.total_steps as f64;
+        let lr = p.lr_schedule.at(p.learning_rate, progress_remaining);
         // 2. collect a rollout with the non-autodiff copy (its states labelled by the
         // kickstarting expert, whose loss weighs `coef` this iteration)
         let t0 = Instant::now();
         let gl = (p.gamma as f32, p.gae_lambda as f32);
-        let progress_remaining = 1.0 - state.global_step as f64 / cfg.total_steps as f64;
         let kick_coef = cfg
             .kickstart
             .as_ref()
