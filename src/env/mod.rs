@@ -26,7 +26,7 @@ use rand_chacha::ChaCha8Rng;
 pub use config::{EnvConfig, Mission, Physics, Randomization, Scenario};
 pub use field::{DebrisField, case_seed};
 pub use lookahead::{N_LOOKAHEAD, ObsLayout};
-pub use replay::Replay;
+pub use replay::{Replay, TransferMemo};
 pub use row::{FieldTables, Transfer};
 pub use transfer::PlaneMode;
 pub use vec_env::{EpisodeStats, VecEnv, VecEnvSnapshot};

@@ -57,10 +57,50 @@ impl Clone for Replay<'_> {
 impl Replay<'_> {
     /// The transfer action `a` would take, if `a` is valid here (the env's mask entry).
     pub fn transfer(&self, a: usize) -> Option<Transfer> {
-        let n = self.n_debris();
-        if self.done || a > n || !self.p.may_target(a) {
+        if !self.may_take(a) {
             return None;
         }
+        self.pick(a)
+    }
+
+    /// [`transfer`](Self::transfer), looked up in `memo` first and stored there after (the
+    /// same answer: see [`TransferMemo`]).
+    #[inline]
+    pub fn transfer_memo(&self, a: usize, memo: &mut TransferMemo<'_>) -> Option<Transfer> {
+        if !self.may_take(a) {
+            return None;
+        }
+        if !memo.serves(self) {
+            return self.pick(a);
+        }
+        let (pair, t, dv) = (
+            MemoEntry::pair(self.p.at, a),
+            self.p.t.to_bits(),
+            self.p.dv_rem.to_bits(),
+        );
+        let e = &mut memo.slots[MemoEntry::slot(pair, t, dv, memo.shift)];
+        if e.holds(pair, t, dv) {
+            memo.hits += 1;
+            return e.value();
+        }
+        memo.misses += 1;
+        let tr = self.pick(a);
+        *e = MemoEntry::new(pair, t, dv, tr);
+        tr
+    }
+
+    /// Whether the mask can allow `a` at all here (the tests before any transfer is costed).
+    #[inline]
+    fn may_take(&self, a: usize) -> bool {
+        !self.done && a <= self.n_debris() && self.p.may_target(a)
+    }
+
+    /// The transfer `a` takes from here if one fits, with the return reserve: a function of
+    /// the object the chaser is on, `a`, the time and the Δv left alone (for one field and
+    /// mission), which is what lets [`TransferMemo`] keep it.
+    #[inline]
+    fn pick(&self, a: usize) -> Option<Transfer> {
+        let n = self.n_debris();
         let phys = &self.tables.phys;
         let extra = if a == n { phys.refuel_dwell_s } else { 0.0 };
         let t_rem = self.t_rem_s();
@@ -119,11 +159,34 @@ impl Replay<'_> {
     /// return `None` (unlike [`AdrEnv::step`], which ends the episode).
     pub fn step(&mut self, a: usize) -> Option<f64> {
         let tr = self.transfer(a)?;
-        let reward = self.p.advance(a, &tr, &self.tables.phys, &self.mission);
+        Some(self.advance(a, &tr))
+    }
+
+    /// [`step`](Self::step) with the transfer looked up in `memo` ([`transfer_memo`]).
+    ///
+    /// [`transfer_memo`]: Self::transfer_memo
+    #[inline]
+    pub fn step_memo(&mut self, a: usize, memo: &mut TransferMemo<'_>) -> Option<f64> {
+        let tr = self.transfer_memo(a, memo)?;
+        Some(self.advance(a, &tr))
+    }
+
+    /// Greedy-ratio's cost of `a` here ([`ratio_cost`](Self::ratio_cost)) through `memo`.
+    pub fn ratio_cost_memo(&self, a: usize, memo: &mut TransferMemo<'_>) -> Option<f64> {
+        Some(
+            self.transfer_memo(a, memo)?
+                .ratio(self.p.dv_rem, self.t_rem_s()),
+        )
+    }
+
+    /// Take the valid action `a` by the transfer `tr`; its reward.
+    #[inline]
+    fn advance(&mut self, a: usize, tr: &Transfer) -> f64 {
+        let reward = self.p.advance(a, tr, &self.tables.phys, &self.mission);
         // the env's other end, "no valid action left", needs the mask; a plan's next action
         // being valid is the proof that the episode went on
         self.done = self.p.n_visited == self.n_debris() || self.p.steps >= self.max_steps;
-        Some(reward)
+        reward
     }
 
     /// Whether debris `k` has been visited.
@@ -178,12 +241,235 @@ impl Replay<'_> {
     }
 }
 
+/// A cache of [`Replay`] transfers for searches that replay many variants of one plan.
+///
+/// Which transfer an action takes (and whether one fits) depends only on the object the chaser
+/// is on, the target, the mission time and the Δv left, for a given field and mission: the
+/// visited set and the refuel rule decide only whether the action is allowed at all, and
+/// those tests run before the cache is asked. A local search meets the same (object, target,
+/// time, Δv) many times over: a change at one position that was tried before a change
+/// accepted further on replays, up to that later position, exactly the steps it replayed
+/// then. On the polished beam's held-out cases (seeds 5000–5001, 800 000 replayed plans, the
+/// three missions) about 70 % of the transfers a search costs repeat an earlier one, and the
+/// local search's table of 2^14 slots answers 55–71 % of its lookups (62 % of all).
+///
+/// The table is direct-mapped: each key has one slot, chosen by a hash of its bits, and a new
+/// key overwrites the old one there. A hit returns the stored answer, which is the answer the
+/// computation gave for exactly that key (the time and Δv are compared bit for bit), so a
+/// search gives the same result with or without it; only its speed changes. A memo serves
+/// the field and the mission it was made for ([`new`](Self::new)); asked from another, it
+/// computes without storing (and counts neither a hit nor a miss).
+#[derive(Debug)]
+pub struct TransferMemo<'a> {
+    tables: &'a FieldTables,
+    mission: Mission,
+    shift: u32,
+    slots: Vec<MemoEntry>,
+    hits: u64,
+    misses: u64,
+}
+
+impl<'a> TransferMemo<'a> {
+    /// A memo of `2^bits` slots (`bits` at most 30) for the field and mission of `r`;
+    /// `bits == 0`: none (every lookup computes, as [`Replay::transfer`]).
+    pub fn new(r: &Replay<'a>, bits: u32) -> Self {
+        assert!(bits <= 30, "TransferMemo: bits {bits} above 30");
+        TransferMemo {
+            tables: r.tables,
+            mission: r.mission,
+            shift: 64 - bits,
+            slots: if bits == 0 {
+                Vec::new()
+            } else {
+                vec![MemoEntry::EMPTY; 1 << bits]
+            },
+            hits: 0,
+            misses: 0,
+        }
+    }
+
+    /// Whether this memo holds answers for `r`'s field and mission.
+    #[inline]
+    fn serves(&self, r: &Replay<'_>) -> bool {
+        !self.slots.is_empty() && std::ptr::eq(self.tables, r.tables) && self.mission == r.mission
+    }
+
+    /// Lookups answered from the table, and those computed (and stored).
+    pub fn counts(&self) -> (u64, u64) {
+        (self.hits, self.misses)
+    }
+}
+
+/// One slot of a [`TransferMemo`] (40 bytes): its key, the object and target (`pair`, or
+/// [`EMPTY_PAIR`](Self::EMPTY_PAIR)), the time and the Δv left (their bits), and the answer
+/// stored for it (`option == NO_FIT`: no transfer fits).
+#[derive(Clone, Copy, Debug)]
+struct MemoEntry {
+    t: u64,
+    dv: u64,
+    pair: u32,
+    option: u16,
+    dv_km_s: f64,
+    dt_s: f64,
+}
+
+// the slot size the table's size in the docs assumes
+const _: () = assert!(std::mem::size_of::<MemoEntry>() == 40);
+
+impl MemoEntry {
+    /// No pair has these object and target indices (both are below 2^16 here).
+    const EMPTY_PAIR: u32 = u32::MAX;
+    const NO_FIT: u16 = u16::MAX - 1;
+    const EMPTY: MemoEntry = MemoEntry {
+        t: 0,
+        dv: 0,
+        pair: Self::EMPTY_PAIR,
+        option: Self::NO_FIT,
+        dv_km_s: 0.0,
+        dt_s: 0.0,
+    };
+
+    #[inline]
+    fn pair(at: usize, a: usize) -> u32 {
+        ((at as u32) << 16) | a as u32
+    }
+
+    /// The slot of a table of `2^(64 - shift)` for this key: the top bits of a
+    /// multiplicative hash.
+    #[inline]
+    fn slot(pair: u32, t: u64, dv: u64, shift: u32) -> usize {
+        const K: u64 = 0x9E37_79B9_7F4A_7C15;
+        let h = (u64::from(pair) ^ t.rotate_left(21) ^ dv.rotate_left(42)).wrapping_mul(K);
+        ((h ^ (h >> 29)).wrapping_mul(K) >> shift) as usize
+    }
+
+    #[inline]
+    fn holds(&self, pair: u32, t: u64, dv: u64) -> bool {
+        self.pair == pair && self.t == t && self.dv == dv
+    }
+
+    #[inline]
+    fn new(pair: u32, t: u64, dv: u64, tr: Option<Transfer>) -> Self {
+        match tr {
+            Some(tr) => {
+                debug_assert!(tr.feasible && tr.option != Self::NO_FIT);
+                MemoEntry {
+                    t,
+                    dv,
+                    pair,
+                    option: tr.option,
+                    dv_km_s: tr.dv_km_s,
+                    dt_s: tr.dt_s,
+                }
+            }
+            None => MemoEntry {
+                t,
+                dv,
+                pair,
+                ..Self::EMPTY
+            },
+        }
+    }
+
+    #[inline]
+    fn value(&self) -> Option<Transfer> {
+        (self.option != Self::NO_FIT).then_some(Transfer {
+            dv_km_s: self.dv_km_s,
+            dt_s: self.dt_s,
+            feasible: true,
+            option: self.option,
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
+    use super::TransferMemo;
     use crate::env::{AdrEnv, EnvConfig, Scenario};
+
+    /// A memo answers exactly what `transfer` computes, hit or miss, at any size (2 slots:
+    /// mostly overwritten; 2^16: mostly hits when the plans are replayed), also for states
+    /// that share the object and differ only in the time or only in the Δv left (each of the
+    /// key's three parts left out of the comparison fails this test); from another field it
+    /// computes without storing; with no slots it never stores.
+    #[test]
+    fn memo_answers_what_transfer_computes() {
+        let mut cfgs: Vec<EnvConfig> = [
+            Scenario::Nominal,
+            Scenario::ReducedTime,
+            Scenario::ReducedFuel,
+        ]
+        .map(EnvConfig::for_scenario)
+        .into();
+        cfgs.push(EnvConfig {
+            reserve_return: true,
+            scenario: Scenario::ReducedFuel,
+            ..Default::default()
+        });
+        for cfg in cfgs {
+            let env = AdrEnv::new(cfg.clone(), 300).unwrap();
+            let other = AdrEnv::new(cfg, 301).unwrap();
+            let root = env.replay();
+            for bits in [0, 1, 16] {
+                let mut memo = TransferMemo::new(&root, bits);
+                // the same random plans twice: the second pass asks what the first stored
+                for pass in 0..2 {
+                    let before = memo.counts();
+                    let mut plan_rng = ChaCha8Rng::seed_from_u64(5);
+                    for _ in 0..20 {
+                        let mut r = root.clone();
+                        while !r.is_done() {
+                            let n = r.n_debris();
+                            // and the same object at another time or with other Δv left,
+                            // each asked right after this state: its own answers, never the
+                            // ones stored for this state (with 2 slots, often in its slot)
+                            let others =
+                                [(600.0, 1.0), (0.0, 0.3), (7200.0, 0.8)].map(|(dt, k)| {
+                                    let mut q = r.clone();
+                                    q.p.t += dt;
+                                    q.p.dv_rem *= k;
+                                    q
+                                });
+                            for a in 0..=n {
+                                assert_eq!(r.transfer_memo(a, &mut memo), r.transfer(a));
+                                for q in &others {
+                                    assert_eq!(q.transfer_memo(a, &mut memo), q.transfer(a));
+                                }
+                            }
+                            let valid: Vec<usize> =
+                                (0..=n).filter(|&a| r.transfer(a).is_some()).collect();
+                            let Some(&a) = valid.get(plan_rng.random_range(0..valid.len().max(1)))
+                            else {
+                                break;
+                            };
+                            let mut plain = r.clone();
+                            let reward = plain.step(a);
+                            assert_eq!(r.step_memo(a, &mut memo), reward);
+                            assert_eq!(r.t_s().to_bits(), plain.t_s().to_bits());
+                            assert_eq!(r.dv_rem_km_s().to_bits(), plain.dv_rem_km_s().to_bits());
+                        }
+                    }
+                    let (hits, misses) = memo.counts();
+                    let (hits, misses) = (hits - before.0, misses - before.1);
+                    match (bits, pass) {
+                        (0, _) => assert_eq!((hits, misses), (0, 0)),
+                        (16, 1) => assert!(hits > 2 * misses, "{hits} hits, {misses} misses"),
+                        _ => assert!(misses > 0),
+                    }
+                }
+                // another field: answered right, and nothing counted or stored
+                let before = memo.counts();
+                let o = other.replay();
+                for a in 0..=o.n_debris() {
+                    assert_eq!(o.transfer_memo(a, &mut memo), o.transfer(a));
+                }
+                assert_eq!(memo.counts(), before);
+            }
+        }
+    }
 
     /// Random valid plans stepped by the env and by a `Replay` side by side: the same valid
     /// actions, the same state bit for bit; invalid actions are refused by both.

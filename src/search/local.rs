@@ -17,7 +17,10 @@
 //! where a replay would be rejected at its first dropped debris, and the least Δv and duration
 //! of the pairs ahead ([`Replay::must_fail`]) already show that a debris must drop, the change
 //! is rejected after its first action without replaying the rest (counted as replayed: the
-//! same search, in less time).
+//! same search, in less time). The transfers costed are kept in a [`TransferMemo`]: a change
+//! tried again after a change accepted further on replays the same steps up to there, and
+//! about 60 % of the lookups are answered from it (the same search again, in about a quarter
+//! less time).
 //!
 //! The descent takes changes that add reward first, anywhere in the plan (tried from the
 //! plan's end back to its start: a late change replays less and disturbs less), and a change that
@@ -34,8 +37,15 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::env::{AdrEnv, Replay};
+use crate::env::{AdrEnv, Replay, TransferMemo};
 use crate::search::Plan;
+
+/// A search's [`TransferMemo`] has `2^MEMO_BITS` slots (640 KiB). Timed on the polished
+/// beam's held-out nominal cases (seeds 5000–5007, 800 000 replayed plans, one thread),
+/// interleaved with the search without a memo: medians 0.67–0.76× and 0.76–0.83× its time
+/// in two rounds for 2^12 to 2^15 slots, within noise of each other; 2^16 slots and more
+/// spend more in cache misses than their extra hits save (2^20: slower than 2^12).
+const MEMO_BITS: u32 = 14;
 
 /// Moves of one action are tried up to this many places away.
 pub const RELOCATE_SPAN: usize = 6;
@@ -118,7 +128,7 @@ struct Current<'a> {
 
 impl<'a> Current<'a> {
     /// Replay `actions` from `root`, dropping those that are invalid where they come.
-    fn new(root: &Replay<'a>, actions: &[usize]) -> Self {
+    fn new(root: &Replay<'a>, actions: &[usize], memo: &mut TransferMemo<'a>) -> Self {
         let mut c = Current {
             plan: Vec::with_capacity(actions.len()),
             states: vec![root.clone()],
@@ -127,14 +137,14 @@ impl<'a> Current<'a> {
             reach: vec![None],
             reach_refuel: vec![None],
         };
-        c.extend(actions);
+        c.extend(actions, memo);
         c
     }
 
-    fn extend(&mut self, actions: &[usize]) {
+    fn extend(&mut self, actions: &[usize], memo: &mut TransferMemo<'a>) {
         for &a in actions {
             let mut s = self.states.last().expect("root state").clone();
-            if let Some(r) = s.step(a) {
+            if let Some(r) = s.step_memo(a, memo) {
                 self.plan.push(a);
                 self.gained.push(self.gained.last().expect("root") + r);
                 self.states.push(s);
@@ -151,13 +161,13 @@ impl<'a> Current<'a> {
     }
 
     /// Keep the first `p` actions and replay `actions` after them.
-    fn rebuild_from(&mut self, p: usize, actions: &[usize]) {
+    fn rebuild_from(&mut self, p: usize, actions: &[usize], memo: &mut TransferMemo<'a>) {
         self.plan.truncate(p);
         self.states.truncate(p + 1);
         self.gained.truncate(p + 1);
         self.reach.truncate(p + 1);
         self.reach_refuel.truncate(p + 1);
-        self.extend(actions);
+        self.extend(actions, memo);
     }
 
     fn value(&self) -> Value {
@@ -169,9 +179,9 @@ impl<'a> Current<'a> {
 }
 
 /// The debris valid at `from`, cheapest first by greedy-ratio's cost (ties: lower index).
-fn cheapest_first(from: &Replay<'_>) -> Vec<usize> {
+fn cheapest_first(from: &Replay<'_>, memo: &mut TransferMemo<'_>) -> Vec<usize> {
     let mut c: Vec<(f64, usize)> = (0..from.n_debris())
-        .filter_map(|d| from.ratio_cost(d).map(|c| (c, d)))
+        .filter_map(|d| from.ratio_cost_memo(d, memo).map(|c| (c, d)))
         .collect();
     c.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     c.into_iter().map(|(_, d)| d).collect()
@@ -191,6 +201,8 @@ fn nearest_unvisited(order: &[usize], end: &Replay<'_>, near: usize, out: &mut V
 /// The search's working buffers and budget.
 struct Search<'a> {
     scratch: Replay<'a>,
+    /// The transfers of this field and mission costed so far (most of a search's repeat).
+    memo: TransferMemo<'a>,
     head: Vec<usize>,
     /// The unvisited debris tried at a position.
     cands: Vec<usize>,
@@ -227,7 +239,7 @@ impl<'a> Search<'a> {
         };
         let seq = || self.head.iter().chain(&cur.plan[rest..]).copied();
         for (i, a) in seq().enumerate() {
-            match self.scratch.step(a) {
+            match self.scratch.step_memo(a, &mut self.memo) {
                 Some(r) => {
                     reward += r;
                     // the replay would end at its first dropped debris when that drop already
@@ -282,7 +294,7 @@ impl<'a> Search<'a> {
                 Some(v) if accept(v) => {
                     let mut tail = std::mem::take(&mut s.head);
                     tail.extend_from_slice(&cur.plan[rest..]);
-                    cur.rebuild_from(p, &tail);
+                    cur.rebuild_from(p, &tail, &mut s.memo);
                     tail.clear();
                     s.head = tail;
                     s.stats.accepted += 1;
@@ -298,7 +310,8 @@ impl<'a> Search<'a> {
         if self.near == 0 {
             cands.extend((0..n).filter(|&d| !end.visited(d)));
         } else {
-            let order = cur.reach[p].get_or_insert_with(|| cheapest_first(&cur.states[p]));
+            let memo = &mut self.memo;
+            let order = cur.reach[p].get_or_insert_with(|| cheapest_first(&cur.states[p], memo));
             nearest_unvisited(order, end, self.near, &mut cands);
         }
         let mut found = self.change_at(cur, p, gain, &cands, accept, &apply);
@@ -320,12 +333,12 @@ impl<'a> Search<'a> {
     ) -> bool {
         let n = cur.states[0].n_debris();
         let (states, reach) = (&cur.states, &mut cur.reach_refuel);
-        let scratch = &mut self.scratch;
+        let (scratch, memo) = (&mut self.scratch, &mut self.memo);
         // empty when the refuel is not valid at `p`; computed once per kept state either way
         let order = reach[p].get_or_insert_with(|| {
             scratch.clone_from(&states[p]);
-            if scratch.step(n).is_some() {
-                cheapest_first(scratch)
+            if scratch.step_memo(n, memo).is_some() {
+                cheapest_first(scratch, memo)
             } else {
                 Vec::new()
             }
@@ -381,7 +394,7 @@ impl<'a> Search<'a> {
                     slack: cur.states[p].slack(),
                 };
                 if accept(v) {
-                    cur.rebuild_from(p, &[]);
+                    cur.rebuild_from(p, &[], &mut self.memo);
                     self.stats.accepted += 1;
                     return true;
                 }
@@ -484,10 +497,23 @@ impl<'a> Search<'a> {
 /// never worse than `plan`, and it is checked by replaying it through `root` itself: should
 /// that replay ever disagree, or leave the episode unfinished, `plan` is returned unchanged.
 pub fn improve(root: &AdrEnv, plan: Plan, cfg: &LocalConfig) -> (Plan, LocalStats) {
+    improve_memo(root, plan, cfg, MEMO_BITS)
+}
+
+/// [`improve`] with a [`TransferMemo`] of `2^memo_bits` slots (0: none), which changes its
+/// speed and nothing else (tested).
+pub(super) fn improve_memo(
+    root: &AdrEnv,
+    plan: Plan,
+    cfg: &LocalConfig,
+    memo_bits: u32,
+) -> (Plan, LocalStats) {
     let r0 = root.replay();
-    let mut cur = Current::new(&r0, &plan.actions);
+    let mut memo = TransferMemo::new(&r0, memo_bits);
+    let mut cur = Current::new(&r0, &plan.actions, &mut memo);
     let mut search = Search {
         scratch: r0.clone(),
+        memo,
         head: Vec::new(),
         cands: Vec::new(),
         near: cfg.near,
@@ -514,7 +540,7 @@ pub fn improve(root: &AdrEnv, plan: Plan, cfg: &LocalConfig) -> (Plan, LocalStat
             reach: cur.reach[..=at].to_vec(),
             reach_refuel: cur.reach_refuel[..=at].to_vec(),
         };
-        next.extend(&tail);
+        next.extend(&tail, &mut search.memo);
         search.descend(&mut next);
         let v = next.value();
         if v.better_than(best.1) {

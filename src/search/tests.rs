@@ -780,6 +780,38 @@ fn local_search_returns_a_valid_plan_never_worse_than_its_start() {
     assert!(bounded > 0 && bounded < evals, "{bounded} of {evals}");
 }
 
+/// The transfer memo changes the local search's speed and nothing else: with no memo, with 2
+/// slots (mostly overwritten) and with the default 2^14, the same plan and the same counts,
+/// on full-size fields of each mission, with and without refuel pairs.
+#[test]
+fn local_search_is_the_same_with_any_transfer_memo() {
+    use crate::search::local::{LocalConfig, improve_memo};
+    for sc in SCENARIOS {
+        for seed in 0..2 {
+            let env = env_of(sc, 50, seed);
+            let start = greedy_completion_chain(&env);
+            for refuel_pairs in [false, true] {
+                let cfg = LocalConfig {
+                    evals: 20_000,
+                    seed,
+                    near: 5,
+                    refuel_pairs,
+                    ..Default::default()
+                };
+                let plain = improve_memo(&env, start.clone(), &cfg, 0);
+                assert!(plain.1.evals > 0);
+                for bits in [1, 14] {
+                    assert_eq!(
+                        improve_memo(&env, start.clone(), &cfg, bits),
+                        plain,
+                        "{sc:?} seed {seed}, refuel pairs {refuel_pairs}, 2^{bits} slots"
+                    );
+                }
+            }
+        }
+    }
+}
+
 #[test]
 fn local_search_puts_back_a_debris_taken_out_of_a_plan() {
     use crate::search::local::{LocalConfig, improve};
