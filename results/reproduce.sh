@@ -17,17 +17,9 @@ long="beam:width=4,top_k=4,policy=$ow,polish=5000000,near=5,greedy_width=8"
 $bin --planners "$long" --scenarios time --cases 100 --seed 1000 --no-plots --out results/best-known-long/time
 $bin --planners "$long" --scenarios nominal,fuel --cases 100 --seed 1000 --no-plots --out results/best-known-long/nominal-fuel
 # the study's comparison, the object-wise policies, MCTS with greedy rollouts, and the search
-# planners (about 13 min on 2 cores with this version)
+# planners (about 18 min on 2 cores with this version)
 $bin $ck --planners mcts,mcts-greedy,greedy-ratio,rollout --planners-file configs/planners.toml \
     --scenarios nominal,time,fuel --cases 100 --seed 1000 --out results
-# the two-start row at 1 000 000 replayed plans, what the faster row kernel buys at the cost
-# the 700 000 row had (configs/planners.toml; about 4 min on 2 cores), run beside the table
-$bin --planners "beam:width=4,top_k=4,policy=$ow,polish=1000000,near=5,greedy_width=8" \
-    --scenarios nominal,time,fuel --cases 100 --seed 1000 --no-plots --out results/faster-replays
-# the same row at 800 000, the largest budget under 1 s on the held-out fields on a day when this
-# build's 700 000 row ran at the table's speed (configs/planners.toml; about 3.5 min on 2 cores)
-$bin --planners "beam:width=4,top_k=4,policy=$ow,polish=800000,near=5,greedy_width=8" \
-    --scenarios nominal,time,fuel --cases 100 --seed 1000 --no-plots --out results/polish-800k
 # search with the distilled MLP as base policy, prior and value, against the same searches with
 # the PPO-trained MLP (nominal, about 2 min); the distilled stages' table is results/distill.sh's
 m3=checkpoints/mlp-distilled-3
@@ -44,8 +36,7 @@ for d in results results/best-known-search; do
     $bin merge $d --out $d --best-known results/best_known.csv
 done
 for d in results/distill results/distill/search results/distill/objectwise \
-    results/distill/objectwise-search results/best-known-long/time results/best-known-long/nominal-fuel \
-    results/faster-replays results/polish-800k; do
+    results/distill/objectwise-search results/best-known-long/time results/best-known-long/nominal-fuel; do
     $bin merge $d --out $d --best-known results/best_known.csv --no-plots
 done
 # one case per scenario with a step trace, for the mission-timeline figures
