@@ -265,22 +265,7 @@ mod tests {
     /// all three scores.
     #[test]
     fn greedy_on_a_replay_equals_greedy_on_the_env() {
-        let mut cfgs: Vec<EnvConfig> = [
-            Scenario::Nominal,
-            Scenario::ReducedTime,
-            Scenario::ReducedFuel,
-        ]
-        .map(EnvConfig::for_scenario)
-        .into();
-        cfgs.push(EnvConfig {
-            randomize: true,
-            ..Default::default()
-        });
-        cfgs.push(EnvConfig {
-            reserve_return: true,
-            scenario: Scenario::ReducedFuel,
-            ..Default::default()
-        });
+        let cfgs = crate::env::config::every_variant();
         let mut refuels = 0;
         for (c, cfg) in cfgs.into_iter().enumerate() {
             for seed in 0..3u64 {

@@ -254,6 +254,23 @@ fn range(field: &str, r: [f64; 2], must_be_positive: bool) -> Result<()> {
     Ok(())
 }
 
+/// The configurations the env's tests sweep: the three scenarios, domain randomisation, and
+/// reduced fuel with the return reserve in the mask.
+#[cfg(test)]
+pub(crate) fn every_variant() -> Vec<EnvConfig> {
+    let mut cfgs: Vec<EnvConfig> = Scenario::ALL.map(EnvConfig::for_scenario).into();
+    cfgs.push(EnvConfig {
+        randomize: true,
+        ..Default::default()
+    });
+    cfgs.push(EnvConfig {
+        reserve_return: true,
+        scenario: Scenario::ReducedFuel,
+        ..Default::default()
+    });
+    cfgs
+}
+
 impl EnvConfig {
     /// The default constants with the mission of `scenario`.
     pub fn for_scenario(scenario: Scenario) -> Self {

@@ -388,6 +388,7 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
 
     use super::TransferMemo;
+    use crate::env::config::every_variant;
     use crate::env::{AdrEnv, EnvConfig, Scenario};
 
     /// A memo answers exactly what `transfer` computes, hit or miss, at any size (2 slots:
@@ -397,19 +398,7 @@ mod tests {
     /// computes without storing; with no slots it never stores.
     #[test]
     fn memo_answers_what_transfer_computes() {
-        let mut cfgs: Vec<EnvConfig> = [
-            Scenario::Nominal,
-            Scenario::ReducedTime,
-            Scenario::ReducedFuel,
-        ]
-        .map(EnvConfig::for_scenario)
-        .into();
-        cfgs.push(EnvConfig {
-            reserve_return: true,
-            scenario: Scenario::ReducedFuel,
-            ..Default::default()
-        });
-        for cfg in cfgs {
+        for cfg in every_variant() {
             let env = AdrEnv::new(cfg.clone(), 300).unwrap();
             let other = AdrEnv::new(cfg, 301).unwrap();
             let root = env.replay();
@@ -509,22 +498,9 @@ mod tests {
 
     #[test]
     fn replay_equals_the_env_on_random_plans_in_every_scenario() {
-        for s in [
-            Scenario::Nominal,
-            Scenario::ReducedTime,
-            Scenario::ReducedFuel,
-        ] {
-            agrees_with_env(EnvConfig::for_scenario(s));
+        for cfg in every_variant() {
+            agrees_with_env(cfg);
         }
-        agrees_with_env(EnvConfig {
-            randomize: true,
-            ..Default::default()
-        });
-        agrees_with_env(EnvConfig {
-            reserve_return: true,
-            scenario: Scenario::ReducedFuel,
-            ..Default::default()
-        });
     }
 
     /// `must_fail` is a sound bound: on random states and random debris sequences, whenever
