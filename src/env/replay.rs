@@ -271,14 +271,15 @@ pub struct TransferMemo<'a> {
 
 impl<'a> TransferMemo<'a> {
     /// A memo of `2^bits` slots (`bits` at most 30) for the field and mission of `r`;
-    /// `bits == 0`: none (every lookup computes, as [`Replay::transfer`]).
+    /// `bits == 0`, or a field of 2^16 - 1 debris or more (whose indices a slot's key cannot
+    /// hold): none (every lookup computes, as [`Replay::transfer`]).
     pub fn new(r: &Replay<'a>, bits: u32) -> Self {
         assert!(bits <= 30, "TransferMemo: bits {bits} above 30");
         TransferMemo {
             tables: r.tables,
             mission: r.mission,
             shift: 64 - bits,
-            slots: if bits == 0 {
+            slots: if bits == 0 || r.n_debris() >= usize::from(u16::MAX) {
                 Vec::new()
             } else {
                 vec![MemoEntry::EMPTY; 1 << bits]
@@ -317,7 +318,7 @@ struct MemoEntry {
 const _: () = assert!(std::mem::size_of::<MemoEntry>() == 40);
 
 impl MemoEntry {
-    /// No pair has these object and target indices (both are below 2^16 here).
+    /// No pair has these object and target indices (both are below 2^16 - 1: [`TransferMemo::new`]).
     const EMPTY_PAIR: u32 = u32::MAX;
     const NO_FIT: u16 = u16::MAX - 1;
     const EMPTY: MemoEntry = MemoEntry {
