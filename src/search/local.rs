@@ -43,8 +43,8 @@ use crate::search::Plan;
 /// A search's [`TransferMemo`] has `2^MEMO_BITS` slots (640 KiB). Timed on the polished
 /// beam's held-out nominal cases (seeds 5000–5007, 800 000 replayed plans, one thread),
 /// interleaved with the search without a memo: medians 0.67–0.76× and 0.76–0.83× its time
-/// in two rounds for 2^12 to 2^15 slots, within noise of each other; 2^16 slots and more
-/// spend more in cache misses than their extra hits save (2^20: slower than 2^12).
+/// in two rounds for 2^12 to 2^15 slots, within noise of each other; 2^16 slots gained
+/// nothing over 2^14, and 2^20 was slower than 2^12 (its lookups miss the cache).
 const MEMO_BITS: u32 = 14;
 
 /// Moves of one action are tried up to this many places away.
