@@ -249,9 +249,10 @@ impl Replay<'_> {
 /// those tests run before the cache is asked. A local search meets the same (object, target,
 /// time, Δv) many times over: a change at one position that was tried before a change
 /// accepted further on replays, up to that later position, exactly the steps it replayed
-/// then. On the polished beam's held-out cases (seeds 5000–5001, 800 000 replayed plans, the
-/// three missions) about 70 % of the transfers a search costs repeat an earlier one, and the
-/// local search's table of 2^14 slots answers 55–71 % of its lookups (62 % of all).
+/// then. On the polished beam's held-out cases (seeds 5000–5001, 800 000 replayed plans)
+/// about 70 % of the transfers a search costs repeat an earlier one (nominal missions), and
+/// the local search's table of 2^14 slots answers 55–71 % of its lookups (the three missions;
+/// 62 % of all).
 ///
 /// The table is direct-mapped: each key has one slot, chosen by a hash of its bits, and a new
 /// key overwrites the old one there. A hit returns the stored answer, which is the answer the
