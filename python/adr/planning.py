@@ -38,9 +38,12 @@ class Policy:
 
     ``obs`` is ``(B, obs_size)`` float32 (or one observation), ``masks`` ``(B, N+1)`` bool.
     The forward pass runs in Rust with the GIL released. ``predict`` follows SB3's signature.
+    ``Policy(path)`` is ``Policy.load(path)``.
     """
 
     def __init__(self, net: Any):
+        if isinstance(net, (str, os.PathLike)):
+            net = _adr.PolicyNet.load(_checkpoint_path(net))
         self._net = net
         self.name: str = net.name
         self.meta: dict[str, Any] = json.loads(net.meta_json)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import pathlib
 import subprocess
 
 import numpy as np
@@ -129,6 +130,9 @@ def test_shipped_checkpoints_are_found_by_relative_name(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert adr.shipped("checkpoints/nominal") is not None
     assert adr.Policy.load("checkpoints/nominal").name == "nominal"
+    # the constructor takes a path as well (a str or a pathlib.Path), as load does
+    assert adr.Policy("checkpoints/nominal").name == "nominal"
+    assert adr.Policy(pathlib.Path("checkpoints/nominal")).meta == adr.Policy.load("checkpoints/nominal").meta
     assert adr.shipped("checkpoints/no-such") is None
 
 
