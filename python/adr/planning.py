@@ -29,6 +29,11 @@ def _checkpoint_path(path: str | os.PathLike) -> str:
     return found
 
 
+def _load_net(path: str | os.PathLike) -> Any:
+    """The network of the checkpoint at ``path`` (found as :func:`_checkpoint_path` finds it)."""
+    return _adr.PolicyNet.load(_checkpoint_path(path))
+
+
 class Policy:
     """A trained checkpoint's policy network (any of ``checkpoints/``, or a run directory).
 
@@ -43,7 +48,7 @@ class Policy:
 
     def __init__(self, net: Any):
         if isinstance(net, (str, os.PathLike)):
-            net = _adr.PolicyNet.load(_checkpoint_path(net))
+            net = _load_net(net)
         self._net = net
         self.name: str = net.name
         self.meta: dict[str, Any] = json.loads(net.meta_json)
@@ -56,7 +61,7 @@ class Policy:
     def load(cls, path: str | os.PathLike) -> "Policy":
         """Load a checkpoint directory; a relative path not found here is looked up in the
         source tree the package was built from (so ``"checkpoints/nominal"`` works anywhere)."""
-        return cls(_adr.PolicyNet.load(_checkpoint_path(path)))
+        return cls(_load_net(path))
 
     def _batch(self, obs: Any) -> tuple[np.ndarray, bool]:
         x = np.asarray(obs, dtype=np.float32)
