@@ -55,7 +55,7 @@ pub const PLANNERS: [(&str, &str); 14] = [
     ),
     (
         "beam",
-        "beam search over partial plans; width=16, top_k=0 (all), dedup=true, base=greedy-ratio|greedy-dv|greedy-time, policy=CHECKPOINT (network completions instead of base), polish=0 (local search on the best plan: changed plans replayed), kick=3 (most actions a ruin-and-recreate kick removes), near=0 (that search tries only the near debris cheapest to reach; 0: all), refuel_pairs=false (it also tries a refuel then a debris near the station as one change), greedy_width=0 (a second beam over greedy-ratio of this width, greedy_top_k=8, whose best plan is a second start of that search, each start with half of polish), reuse=true (a child following its parent's completion takes the rest of it)",
+        "beam search over partial plans; width=16, top_k=0 (all), dedup=true, base=greedy-ratio|greedy-dv|greedy-time, policy=CHECKPOINT (network completions instead of base), polish=0 (local search on the best plan: changed plans replayed), kick=3 (most actions a ruin-and-recreate kick removes), near=0 (that search tries only the near debris cheapest to reach; 0: all), refuel_pairs=false (it also tries a refuel then a debris near the station as one change), greedy_width=0 (a second beam over greedy-ratio of this width, greedy_top_k=8, whose best plan is a second start of that search, each start with half of polish), seed=0 (mixed into the episode's seed for that search's kicks: another seed, another local search), reuse=true (a child following its parent's completion takes the rest of it)",
     ),
     (
         "policy-rollout",
@@ -490,6 +490,7 @@ impl Registry {
                 let greedy_width = p.count("greedy_width", d.greedy_width, 0)?;
                 let greedy_top_k = p.count("greedy_top_k", d.greedy_top_k, 0)?;
                 let refuel_pairs = p.flag("refuel_pairs", d.refuel_pairs)?;
+                let seed = p.get("seed", d.seed, "a whole number")?;
                 let cfg = BeamConfig {
                     width,
                     top_k,
@@ -502,6 +503,7 @@ impl Registry {
                     greedy_top_k,
                     refuel_pairs,
                     reuse,
+                    seed,
                 };
                 with_net(
                     FnFactory::new(p.finish()?, move || Box::new(Beam::new(cfg.clone()))),
@@ -663,6 +665,8 @@ mod tests {
         assert_eq!(l, ["beam", "beam", "beam:width=64,top_k=8", "mcts-greedy"]);
         let l = labels(&["puct:backup=mean", "root=gumbel", "gumbel:root=gumbel"]).unwrap();
         assert_eq!(l, ["puct:backup=mean,root=gumbel", "gumbel"]);
+        let l = labels(&["beam:polish=10", "seed=0", "beam:polish=10", "seed=3"]).unwrap();
+        assert_eq!(l, ["beam:polish=10", "beam:polish=10,seed=3"]);
     }
 
     #[test]
@@ -673,6 +677,8 @@ mod tests {
         assert!(e.contains("beam.width") && e.contains("`wide`"), "{e}");
         let e = labels(&["beam:width=0"]).unwrap_err().to_string();
         assert!(e.contains("beam.width") && e.contains("at least 1"), "{e}");
+        let e = labels(&["beam:seed=-1"]).unwrap_err().to_string();
+        assert!(e.contains("beam.seed") && e.contains("`-1`"), "{e}");
         let e = labels(&["puct:backup=median"]).unwrap_err().to_string();
         assert!(e.contains("puct.backup") && e.contains("max, mean"), "{e}");
         let e = labels(&["puct:lambda=2"]).unwrap_err().to_string();

@@ -56,7 +56,7 @@ pub struct BeamConfig {
     pub base: BaseSpec,
     /// Local search on the best plan found ([`local`](super::local)): changed plans replayed
     /// at most (0: none), and the most actions a kick removes. Its kicks are seeded by the
-    /// episode's seed.
+    /// episode's seed and [`BeamConfig::seed`].
     pub polish: usize,
     /// See `polish`.
     pub kick: usize,
@@ -74,6 +74,9 @@ pub struct BeamConfig {
     /// Give the child that follows its parent's completion the rest of that completion
     /// instead of completing it again (module docs); off only to measure what it saves.
     pub reuse: bool,
+    /// Mixed into the episode's seed for the local search's kicks (`polish`): another value
+    /// is another, equally valid, local search (restarts); 0 leaves the episode's seed as it is.
+    pub seed: u64,
 }
 
 impl Default for BeamConfig {
@@ -90,6 +93,7 @@ impl Default for BeamConfig {
             greedy_top_k: 8,
             refuel_pairs: false,
             reuse: true,
+            seed: 0,
         }
     }
 }
@@ -264,7 +268,7 @@ impl Beam {
             let cfg = LocalConfig {
                 evals: share,
                 kick: self.cfg.kick,
-                seed: self.seed.wrapping_add(i as u64),
+                seed: kick_seed(self.seed, self.cfg.seed, i),
                 near: self.cfg.near,
                 refuel_pairs: self.cfg.refuel_pairs,
             };
@@ -280,6 +284,16 @@ impl Beam {
         self.last.polish.gain = out.reward - from;
         out
     }
+}
+
+/// The kick seed of start `start` of an episode of seed `episode` under `BeamConfig::seed`
+/// `restart`: the episode's seed plus the start's index when `restart` is 0 (as before the
+/// parameter existed), and `restart` spread by an odd constant otherwise, so that restart 1 of
+/// one field is not start 1, or restart 0, of another.
+fn kick_seed(episode: u64, restart: u64, start: usize) -> u64 {
+    episode
+        .wrapping_add(restart.wrapping_mul(0x9E37_79B9_7F4A_7C15))
+        .wrapping_add(start as u64)
 }
 
 /// The plan of most reward among `plans` (ties: the first).

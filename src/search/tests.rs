@@ -971,3 +971,55 @@ fn only_refuel_pairs_let_the_local_search_add_refuels() {
     }
     assert!(added > 0, "no refuel pair was ever taken");
 }
+
+/// `BeamConfig::seed` restarts the local search: 0 is the search the episode's seed alone
+/// gives, a seed repeats its own search exactly, and other seeds kick differently (on these
+/// full-size fields, where 3000 replayed plans reach several kicks, at least one of four other
+/// seeds ends with other counts than seed 0), each still a valid plan never below the beam's.
+#[test]
+fn beam_seed_restarts_the_local_search() {
+    for sc in SCENARIOS {
+        let env = env_of(sc, 50, 7);
+        let cfg = BeamConfig {
+            width: 2,
+            top_k: 3,
+            polish: 3000,
+            near: 5,
+            ..Default::default()
+        };
+        let unpolished = Beam::new(BeamConfig {
+            polish: 0,
+            ..cfg.clone()
+        })
+        .search(&env)
+        .reward;
+        let run = |seed: u64| {
+            let mut beam = Beam::new(BeamConfig {
+                seed,
+                ..cfg.clone()
+            });
+            beam.begin_episode(7);
+            let plan = beam.search(&env);
+            (plan, beam.last.polish)
+        };
+        let mut default = Beam::new(cfg.clone());
+        default.begin_episode(7);
+        let default = (default.search(&env), default.last.polish);
+        let zero = run(0);
+        assert_eq!(zero.0.actions, default.0.actions, "{sc:?}");
+        assert_eq!(zero.1, default.1, "{sc:?}");
+        assert!(zero.1.kicks > 0, "{sc:?}: {:?}", zero.1);
+        let mut differs = false;
+        for seed in 1..5 {
+            let (plan, stats) = run(seed);
+            let again = run(seed);
+            assert_eq!(plan.actions, again.0.actions, "{sc:?} seed {seed}");
+            assert_eq!(stats, again.1, "{sc:?} seed {seed}");
+            assert!(plan.reward >= unpolished - 1e-9, "{sc:?} seed {seed}");
+            let r = env.play(&plan.actions).expect("valid in the env");
+            assert!((r - plan.reward).abs() < 1e-9, "{sc:?} seed {seed}");
+            differs |= stats != zero.1 || plan.actions != zero.0.actions;
+        }
+        assert!(differs, "{sc:?}: every seed searched as seed 0 did");
+    }
+}
