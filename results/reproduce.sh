@@ -16,15 +16,16 @@ $bin --planners "beam:width=256,top_k=8,beam:policy=$ow,width=32,top_k=4,puct:po
 long="beam:width=4,top_k=4,policy=$ow,polish=5000000,near=5,greedy_width=8"
 $bin --planners "$long" --scenarios time --cases 100 --seed 1000 --no-plots --out results/best-known-long/time
 $bin --planners "$long" --scenarios nominal,fuel --cases 100 --seed 1000 --no-plots --out results/best-known-long/nominal-fuel
-# restarts of the all-round row, 2 M replayed plans each, kicks seeded by `seed` = 1...12 (the
+# restarts of the all-round row, 2 M replayed plans each, kicks seeded by `seed` = 1...16 (the
 # plain row's seed is 0): reduced time 8 restarts (11 min on 2 cores), nominal and reduced fuel
-# 12 in three runs of 4 (about 18 min each)
+# 16 in four runs of 4 (about 18 min each)
 rs="beam:width=4,top_k=4,policy=$ow,polish=2000000,near=5,greedy_width=8,refuel_pairs=true"
 restarts() { local p="" s; for s in "$@"; do p="$p${p:+,}$rs,seed=$s"; done; echo "$p"; }
 $bin --planners "$(restarts 1 2 3 4 5 6 7 8)" --scenarios time --cases 100 --seed 1000 --no-plots --out results/best-known-restarts/time
 $bin --planners "$(restarts 1 2 3 4)" --scenarios nominal,fuel --cases 100 --seed 1000 --no-plots --out results/best-known-restarts/nominal-fuel
 $bin --planners "$(restarts 5 6 7 8)" --scenarios nominal,fuel --cases 100 --seed 1000 --no-plots --out results/best-known-restarts/nominal-fuel-2
 $bin --planners "$(restarts 9 10 11 12)" --scenarios nominal,fuel --cases 100 --seed 1000 --no-plots --out results/best-known-restarts/nominal-fuel-3
+$bin --planners "$(restarts 13 14 15 16)" --scenarios nominal,fuel --cases 100 --seed 1000 --no-plots --out results/best-known-restarts/nominal-fuel-4
 # the study's comparison, the object-wise policies, MCTS with greedy rollouts, and the search
 # planners (about 18 min on 2 cores with this version)
 $bin $ck --planners mcts,mcts-greedy,greedy-ratio,rollout --planners-file configs/planners.toml \
@@ -41,14 +42,15 @@ $bin --planners "policy-rollout:top_k=8,policy=$m3,policy-rollout:top_k=8,policy
 $bin best-known results results/best-known-search results/distill/search \
     results/best-known-long/time results/best-known-long/nominal-fuel results/best-known-restarts/time \
     results/best-known-restarts/nominal-fuel results/best-known-restarts/nominal-fuel-2 \
-    results/best-known-restarts/nominal-fuel-3 --seed 1000 --include results/best_known.csv --polish 2000000 --out results/best_known.csv
+    results/best-known-restarts/nominal-fuel-3 results/best-known-restarts/nominal-fuel-4 --seed 1000 --include results/best_known.csv --polish 2000000 --out results/best_known.csv
 for d in results results/best-known-search; do
     $bin merge $d --out $d --best-known results/best_known.csv
 done
 for d in results/distill results/distill/search results/distill/objectwise \
     results/distill/objectwise-search results/best-known-long/time results/best-known-long/nominal-fuel \
     results/best-known-restarts/time results/best-known-restarts/nominal-fuel \
-    results/best-known-restarts/nominal-fuel-2 results/best-known-restarts/nominal-fuel-3; do
+    results/best-known-restarts/nominal-fuel-2 results/best-known-restarts/nominal-fuel-3 \
+    results/best-known-restarts/nominal-fuel-4; do
     $bin merge $d --out $d --best-known results/best_known.csv --no-plots
 done
 # one case per scenario with a step trace, for the mission-timeline figures
