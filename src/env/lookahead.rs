@@ -174,27 +174,16 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
 
     use super::*;
-    use crate::env::{EnvConfig, Scenario};
 
     /// The lookahead row of every action, against an independent reading: the env itself
     /// stepped to that action's successor, its mask and its spec observation's f4 + f5 (the
     /// same ratio costs), counted and sorted by hand; the spec part equal to the spec
-    /// observation. Random states of the three scenarios and domain randomisation.
+    /// observation. Random states of every env variant (the three scenarios, domain
+    /// randomisation, the return reserve).
     #[test]
     fn lookahead_rows_are_the_successors_observations() {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let mut cfgs: Vec<EnvConfig> = [
-            Scenario::Nominal,
-            Scenario::ReducedTime,
-            Scenario::ReducedFuel,
-        ]
-        .into_iter()
-        .map(EnvConfig::for_scenario)
-        .collect();
-        cfgs.push(EnvConfig {
-            randomize: true,
-            ..EnvConfig::default()
-        });
+        let cfgs = crate::env::config::every_variant();
         let (head, w) = (N_GLOBAL + N_CHASER, ObsLayout::Lookahead.row_width());
         let mut checked = [0usize; 2];
         for (c, cfg) in cfgs.into_iter().enumerate() {

@@ -972,12 +972,14 @@ fn only_refuel_pairs_let_the_local_search_add_refuels() {
     assert!(added > 0, "no refuel pair was ever taken");
 }
 
-/// `BeamConfig::seed` restarts the local search: 0 is the search the episode's seed alone
-/// gives, a seed repeats its own search exactly, and other seeds kick differently (on these
-/// full-size fields, where 3000 replayed plans reach several kicks, at least one of four other
-/// seeds ends with other counts than seed 0), each still a valid plan never below the beam's.
+/// `BeamConfig::seed` restarts the local search: 0 is the local search seeded by the
+/// episode's seed alone (as before the parameter existed), a seed repeats its own search
+/// exactly, and other seeds kick differently (on these full-size fields, where 3000 replayed
+/// plans reach several kicks, at least one of four other seeds ends with other counts than
+/// seed 0), each still a valid plan never below the beam's.
 #[test]
 fn beam_seed_restarts_the_local_search() {
+    use crate::search::local::{LocalConfig, improve};
     for sc in SCENARIOS {
         let env = env_of(sc, 50, 7);
         let cfg = BeamConfig {
@@ -987,12 +989,12 @@ fn beam_seed_restarts_the_local_search() {
             near: 5,
             ..Default::default()
         };
-        let unpolished = Beam::new(BeamConfig {
+        let start = Beam::new(BeamConfig {
             polish: 0,
             ..cfg.clone()
         })
-        .search(&env)
-        .reward;
+        .search(&env);
+        let unpolished = start.reward;
         let run = |seed: u64| {
             let mut beam = Beam::new(BeamConfig {
                 seed,
@@ -1002,12 +1004,19 @@ fn beam_seed_restarts_the_local_search() {
             let plan = beam.search(&env);
             (plan, beam.last.polish)
         };
-        let mut default = Beam::new(cfg.clone());
-        default.begin_episode(7);
-        let default = (default.search(&env), default.last.polish);
+        let local = LocalConfig {
+            evals: cfg.polish,
+            kick: cfg.kick,
+            seed: 7,
+            near: cfg.near,
+            refuel_pairs: cfg.refuel_pairs,
+        };
+        let (alone, alone_stats) = improve(&env, start, &local);
         let zero = run(0);
-        assert_eq!(zero.0.actions, default.0.actions, "{sc:?}");
-        assert_eq!(zero.1, default.1, "{sc:?}");
+        assert_eq!(zero.0.actions, alone.actions, "{sc:?}");
+        assert_eq!(zero.1.evals, alone_stats.evals, "{sc:?}");
+        assert_eq!(zero.1.kicks, alone_stats.kicks, "{sc:?}");
+        assert_eq!(zero.1.accepted, alone_stats.accepted, "{sc:?}");
         assert!(zero.1.kicks > 0, "{sc:?}: {:?}", zero.1);
         let mut differs = false;
         for seed in 1..5 {
