@@ -39,18 +39,17 @@ $bin --planners "policy-rollout:top_k=8,policy=$m3,policy-rollout:top_k=8,policy
 # reference only ever improves; drop `--include` to rebuild it from these runs alone), improved
 # by a long local search (2 M replayed plans per case, about 5 min on 2 cores, 20 before; each plan
 # replayed and checked), then the tables again with the gap to it
-$bin best-known results results/best-known-search results/distill/search \
-    results/best-known-long/time results/best-known-long/nominal-fuel results/best-known-restarts/time \
-    results/best-known-restarts/nominal-fuel results/best-known-restarts/nominal-fuel-2 \
-    results/best-known-restarts/nominal-fuel-3 results/best-known-restarts/nominal-fuel-4 --seed 1000 --include results/best_known.csv --polish 2000000 --out results/best_known.csv
+offline="results/best-known-long/time results/best-known-long/nominal-fuel
+    results/best-known-restarts/time results/best-known-restarts/nominal-fuel
+    results/best-known-restarts/nominal-fuel-2 results/best-known-restarts/nominal-fuel-3
+    results/best-known-restarts/nominal-fuel-4"
+$bin best-known results results/best-known-search results/distill/search $offline --seed 1000 \
+    --include results/best_known.csv --polish 2000000 --out results/best_known.csv
 for d in results results/best-known-search; do
     $bin merge $d --out $d --best-known results/best_known.csv
 done
 for d in results/distill results/distill/search results/distill/objectwise \
-    results/distill/objectwise-search results/best-known-long/time results/best-known-long/nominal-fuel \
-    results/best-known-restarts/time results/best-known-restarts/nominal-fuel \
-    results/best-known-restarts/nominal-fuel-2 results/best-known-restarts/nominal-fuel-3 \
-    results/best-known-restarts/nominal-fuel-4; do
+    results/distill/objectwise-search $offline; do
     $bin merge $d --out $d --best-known results/best_known.csv --no-plots
 done
 # one case per scenario with a step trace, for the mission-timeline figures

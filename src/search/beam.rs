@@ -79,6 +79,19 @@ pub struct BeamConfig {
     pub seed: u64,
 }
 
+impl BeamConfig {
+    /// The local search `polish` describes, with `evals` replayed plans and kick seed `seed`.
+    pub(super) fn local(&self, evals: usize, seed: u64) -> LocalConfig {
+        LocalConfig {
+            evals,
+            kick: self.kick,
+            seed,
+            near: self.near,
+            refuel_pairs: self.refuel_pairs,
+        }
+    }
+}
+
 impl Default for BeamConfig {
     fn default() -> Self {
         BeamConfig {
@@ -265,13 +278,9 @@ impl Beam {
         let from = best_of(&starts).reward;
         let mut polished = Vec::with_capacity(starts.len());
         for (i, start) in starts.into_iter().enumerate() {
-            let cfg = LocalConfig {
-                evals: share,
-                kick: self.cfg.kick,
-                seed: kick_seed(self.seed, self.cfg.seed, i),
-                near: self.cfg.near,
-                refuel_pairs: self.cfg.refuel_pairs,
-            };
+            let cfg = self
+                .cfg
+                .local(share, kick_seed(self.seed, self.cfg.seed, i));
             let (plan, stats) = local::improve(root, start, &cfg);
             let p = &mut self.last.polish;
             p.evals += stats.evals;

@@ -979,7 +979,7 @@ fn only_refuel_pairs_let_the_local_search_add_refuels() {
 /// seed 0), each still a valid plan never below the beam's.
 #[test]
 fn beam_seed_restarts_the_local_search() {
-    use crate::search::local::{LocalConfig, improve};
+    use crate::search::local::improve;
     for sc in SCENARIOS {
         let env = env_of(sc, 50, 7);
         let cfg = BeamConfig {
@@ -1004,14 +1004,8 @@ fn beam_seed_restarts_the_local_search() {
             let plan = beam.search(&env);
             (plan, beam.last.polish)
         };
-        let local = LocalConfig {
-            evals: cfg.polish,
-            kick: cfg.kick,
-            seed: 7,
-            near: cfg.near,
-            refuel_pairs: cfg.refuel_pairs,
-        };
-        let (alone, alone_stats) = improve(&env, start, &local);
+        // seeded by the episode's seed (7) alone
+        let (alone, alone_stats) = improve(&env, start, &cfg.local(cfg.polish, 7));
         let zero = run(0);
         assert_eq!(zero.0.actions, alone.actions, "{sc:?}");
         assert_eq!(zero.1.evals, alone_stats.evals, "{sc:?}");
