@@ -128,18 +128,14 @@ impl Replay<'_> {
     ///
     /// [`Row::least`]: crate::env::row::Row::least
     pub fn must_fail(&self, actions: impl IntoIterator<Item = usize>) -> bool {
-        // beyond the fit test's tolerance, a margin for the sums' rounding
-        const DV_MARGIN_KM_S: f64 = 1e-9;
-        const T_MARGIN_S: f64 = 1e-6;
         let n = self.n_debris();
-        let dv_cap = self.p.dv_rem + DV_TOL + DV_MARGIN_KM_S;
-        let t_cap = self.t_rem_s() + T_TOL + T_MARGIN_S;
+        let (dv_cap, t_cap) = self.caps();
         let (mut at, mut dv, mut dt) = (self.p.at, 0.0, 0.0);
         for a in actions {
             if a >= n {
                 return false;
             }
-            let (ldv, ldt) = self.tables.row(at).least[a];
+            let (ldv, ldt) = self.least(at, a);
             dv += ldv;
             dt += ldt;
             if dv > dv_cap || dt > t_cap {
@@ -148,6 +144,45 @@ impl Replay<'_> {
             at = a;
         }
         false
+    }
+
+    /// Whether debris ahead whose transfers cost at least `least` in all (Δv in km/s, time in
+    /// s: [`least`](Self::least) summed over their pairs, in any order) must meet one that is
+    /// not valid where it comes, by [`must_fail`](Self::must_fail)'s test: what a search that
+    /// keeps such sums for the rest of a plan asks at every step in constant time.
+    #[inline]
+    pub fn exceeds(&self, least: (f64, f64)) -> bool {
+        let (dv_cap, t_cap) = self.caps();
+        least.0 > dv_cap || least.1 > t_cap
+    }
+
+    /// The object the chaser is on (the station: [`n_debris`](Self::n_debris)).
+    #[inline]
+    pub fn at(&self) -> usize {
+        self.p.at
+    }
+
+    /// The Δv and the time that the debris ahead can use at most, for the sums of
+    /// [`must_fail`](Self::must_fail) and [`exceeds`](Self::exceeds): what is left, plus the
+    /// fit test's tolerance and a margin for the sums' rounding.
+    #[inline]
+    fn caps(&self) -> (f64, f64) {
+        const DV_MARGIN_KM_S: f64 = 1e-9;
+        const T_MARGIN_S: f64 = 1e-6;
+        (
+            self.p.dv_rem + DV_TOL + DV_MARGIN_KM_S,
+            self.t_rem_s() + T_TOL + T_MARGIN_S,
+        )
+    }
+
+    /// The least Δv (km/s) and the least duration (s) that any transfer from object `from` to
+    /// object `to` costs, at any time ([`Row::least`]; +∞ where no option is valid). Builds
+    /// `from`'s row.
+    ///
+    /// [`Row::least`]: crate::env::row::Row::least
+    #[inline]
+    pub fn least(&self, from: usize, to: usize) -> (f64, f64) {
+        self.tables.row(from).least[to]
     }
 
     /// Greedy-ratio's cost of action `a` here ([`Transfer::ratio`]), if `a` is valid.
