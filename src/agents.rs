@@ -55,7 +55,7 @@ pub const PLANNERS: [(&str, &str); 14] = [
     ),
     (
         "beam",
-        "beam search over partial plans; width=16, top_k=0 (all), dedup=true, base=greedy-ratio|greedy-dv|greedy-time, policy=CHECKPOINT (network completions instead of base), polish=0 (local search on the best plan: changed plans replayed), kick=3 (most actions a ruin-and-recreate kick removes), near=0 (that search tries only the near debris cheapest to reach; 0: all), refuel_pairs=false (it also tries a refuel then a debris near the station as one change), greedy_width=0 (a second beam over greedy-ratio of this width, greedy_top_k=8, whose best plan is a second start of that search, each start with half of polish), seed=0 (mixed into the episode's seed for that search's kicks: another seed, another local search), reuse=true (a child following its parent's completion takes the rest of it)",
+        "beam search over partial plans; width=16, top_k=0 (all), dedup=true, base=greedy-ratio|greedy-dv|greedy-time, policy=CHECKPOINT (network completions instead of base), polish=0 (local search on the best plan: changed plans replayed), kick=3 (most actions a ruin-and-recreate kick removes), near=0 (that search tries only the near debris cheapest to reach; 0: all), refuel_pairs=false (it also tries a refuel then a debris near the station as one change), greedy_width=0 (a second beam over greedy-ratio of this width, greedy_top_k=8, whose best plan is a second start of that search, each start with half of polish), alt_starts=0 (more starts: the first beam's best plans with other first actions, up to this many; polish split equally over all starts), seed=0 (mixed into the episode's seed for that search's kicks: another seed, another local search), reuse=true (a child following its parent's completion takes the rest of it)",
     ),
     (
         "policy-rollout",
@@ -491,7 +491,9 @@ impl Registry {
                 let greedy_top_k = p.count("greedy_top_k", d.greedy_top_k, 0)?;
                 let refuel_pairs = p.flag("refuel_pairs", d.refuel_pairs)?;
                 let seed = p.get("seed", d.seed, "a whole number")?;
+                let alt_starts = p.count("alt_starts", d.alt_starts, 0)?;
                 let cfg = BeamConfig {
+                    alt_starts,
                     width,
                     top_k,
                     dedup,
@@ -667,6 +669,8 @@ mod tests {
         assert_eq!(l, ["puct:backup=mean,root=gumbel", "gumbel"]);
         let l = labels(&["beam:polish=10", "seed=0", "beam:polish=10", "seed=3"]).unwrap();
         assert_eq!(l, ["beam:polish=10", "beam:polish=10,seed=3"]);
+        let l = labels(&["beam:alt_starts=0", "beam:alt_starts=1"]).unwrap();
+        assert_eq!(l, ["beam", "beam:alt_starts=1"]);
     }
 
     #[test]

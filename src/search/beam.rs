@@ -33,9 +33,11 @@
 //! start with half of `polish` (its own kick seed), and the better result is played (without
 //! `polish`, the better of the two beams' plans). Two different bases end in different local
 //! optima; on held-out fields this pays on nominal missions, where the local search from one
-//! start stalls on a plateau (`configs/planners.toml`).
+//! start stalls on a plateau (`configs/planners.toml`). With `alt_starts`, the first beam's
+//! best plans that begin with other actions are further starts (the budget split equally
+//! over all of them).
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 
 use crate::baselines::Score;
 use crate::env::AdrEnv;
@@ -77,6 +79,10 @@ pub struct BeamConfig {
     /// Mixed into the episode's seed for the local search's kicks (`polish`): another value
     /// is another, equally valid, local search (restarts); 0 leaves the episode's seed as it is.
     pub seed: u64,
+    /// More starts of the local search (`polish`), up to this many: for each first action
+    /// other than that of the first beam's best plan, the best complete plan that beam saw
+    /// starting with it, most reward first (ties: the lower first action).
+    pub alt_starts: usize,
 }
 
 impl BeamConfig {
@@ -107,6 +113,7 @@ impl Default for BeamConfig {
             refuel_pairs: false,
             reuse: true,
             seed: 0,
+            alt_starts: 0,
         }
     }
 }
@@ -160,11 +167,13 @@ impl Beam {
     /// Search from `root` and return the best complete plan found.
     pub fn search(&mut self, root: &AdrEnv) -> Plan {
         self.last = BeamStats::default();
-        let mut starts = vec![self.beam(root, false, self.cfg.width, self.cfg.top_k)];
+        let (best, alts) = self.beam(root, false, self.cfg.width, self.cfg.top_k);
+        let mut starts = vec![best];
         if self.cfg.greedy_width > 0 {
             let (w, k) = (self.cfg.greedy_width, self.cfg.greedy_top_k);
-            starts.push(self.beam(root, true, w, k));
+            starts.push(self.beam(root, true, w, k).0);
         }
+        starts.extend(alts);
         if self.cfg.polish == 0 {
             return best_of(&starts).clone();
         }
@@ -172,11 +181,21 @@ impl Beam {
     }
 
     /// The beam of `width` and `top_k` over the configured base (`greedy`: over
-    /// greedy-ratio): the best complete plan it saw.
-    fn beam(&mut self, root: &AdrEnv, greedy: bool, width: usize, top_k: usize) -> Plan {
+    /// greedy-ratio): the best complete plan it saw, and (not `greedy`) the
+    /// [`alt_starts`](BeamConfig::alt_starts) plans with other first actions.
+    pub(super) fn beam(
+        &mut self,
+        root: &AdrEnv,
+        greedy: bool,
+        width: usize,
+        top_k: usize,
+    ) -> (Plan, Vec<Plan>) {
         let Beam {
             cfg, base, last, ..
         } = self;
+        let alt_starts = if greedy { 0 } else { cfg.alt_starts };
+        // the best complete plan seen per first action (the first seen of equal reward)
+        let mut by_first: BTreeMap<usize, Plan> = BTreeMap::new();
         let mut greedy_base = Base::Greedy(Score::Ratio);
         let base = if greedy { &mut greedy_base } else { base };
         let mut first = [root.clone()];
@@ -244,6 +263,21 @@ impl Beam {
             for (i, c) in children.iter().enumerate() {
                 let done = c.completion.as_ref().expect("every child completed");
                 let total = c.reward + done.reward;
+                if alt_starts > 0
+                    && by_first
+                        .get(&c.actions[0])
+                        .is_none_or(|p| total > p.reward + 1e-9)
+                {
+                    let mut actions = c.actions.clone();
+                    actions.extend_from_slice(&done.actions);
+                    by_first.insert(
+                        c.actions[0],
+                        Plan {
+                            actions,
+                            reward: total,
+                        },
+                    );
+                }
                 if total > best.reward + 1e-9 {
                     let mut actions = c.actions.clone();
                     actions.extend_from_slice(&done.actions);
@@ -268,7 +302,15 @@ impl Beam {
                 .map(|&(_, _, i)| keep[i].take().expect("each child kept once"))
                 .collect();
         }
-        best
+        let first = best.actions.first().copied();
+        let mut alts: Vec<Plan> = by_first
+            .into_values()
+            .filter(|p| p.actions.first().copied() != first)
+            .collect();
+        // stable: of equal reward, the lower first action
+        alts.sort_by(|a, b| b.reward.total_cmp(&a.reward));
+        alts.truncate(alt_starts);
+        (best, alts)
     }
 
     /// The local search from each of `starts` with an equal share of `polish`; the best result

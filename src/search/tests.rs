@@ -117,6 +117,18 @@ fn planners() -> Vec<(&'static str, Box<dyn Planner>)> {
             })),
         ),
         (
+            "beam-net-alt-starts",
+            Box::new(Beam::new(BeamConfig {
+                width: 2,
+                top_k: 3,
+                base: BaseSpec::Net(net()),
+                polish: 300,
+                near: 2,
+                alt_starts: 2,
+                ..Default::default()
+            })),
+        ),
+        (
             "policy-rollout",
             Box::new(PolicyRollout::new(RolloutConfig {
                 top_k: 0,
@@ -931,6 +943,64 @@ fn polish_splits_its_budget_over_two_starts_and_never_ends_below_either() {
             assert!((r - plan.reward).abs() < 1e-9, "{sc:?} {seed}");
         }
     }
+}
+
+/// `alt_starts`: the first beam's best plans that begin with other actions than its best
+/// plan, each a valid complete plan of the reward it says, no better than the best, most
+/// reward first, one per first action; the polish then splits its budget over all starts
+/// and ends no lower than the unpolished beam.
+#[test]
+fn alt_starts_are_plans_with_other_first_actions() {
+    let mut seen = 0;
+    for sc in SCENARIOS {
+        for seed in 0..3 {
+            let env = env_of(sc, 20, seed);
+            let cfg = BeamConfig {
+                width: 2,
+                top_k: 3,
+                base: BaseSpec::Net(net()),
+                alt_starts: 3,
+                ..Default::default()
+            };
+            let (best, alts) = Beam::new(cfg.clone()).beam(&env, false, 2, 3);
+            let plain = Beam::new(BeamConfig {
+                alt_starts: 0,
+                ..cfg.clone()
+            })
+            .search(&env);
+            assert_eq!(best, plain, "{sc:?} {seed}: the same best plan");
+            assert!(alts.len() <= 3);
+            seen += alts.len();
+            let mut firsts = vec![best.actions[0]];
+            for p in &alts {
+                assert!(!firsts.contains(&p.actions[0]), "{sc:?} {seed}: {firsts:?}");
+                firsts.push(p.actions[0]);
+                let r = env.play(&p.actions).expect("valid in the env");
+                assert!((r - p.reward).abs() < 1e-9, "{sc:?} {seed}");
+                assert!(p.reward <= best.reward + 1e-9);
+            }
+            assert!(alts.windows(2).all(|w| w[0].reward >= w[1].reward));
+            // the greedy beam gives none
+            assert!(Beam::new(cfg.clone()).beam(&env, true, 2, 3).1.is_empty());
+            let mut beam = Beam::new(BeamConfig {
+                polish: 1001,
+                near: 3,
+                ..cfg
+            });
+            beam.begin_episode(seed);
+            let plan = beam.search(&env);
+            let stats = beam.last.polish;
+            // an equal share for each of the 1 + alts.len() starts
+            assert!(
+                stats.evals <= 1001 / (1 + alts.len()) * (1 + alts.len()),
+                "{stats:?}"
+            );
+            assert!(plan.reward >= best.reward - 1e-9, "{sc:?} {seed}");
+            let r = env.play(&plan.actions).expect("valid in the env");
+            assert!((r - plan.reward).abs() < 1e-9, "{sc:?} {seed}");
+        }
+    }
+    assert!(seen > 0, "some field gave alternative starts");
 }
 
 /// Without refuel pairs the local search can move and drop refuels but never add one (a refuel
