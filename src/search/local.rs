@@ -657,11 +657,7 @@ mod tests {
     fn kept_sums_bound_as_must_fail() {
         let mut rng = ChaCha8Rng::seed_from_u64(5);
         let (mut said, mut asked) = (0, 0);
-        for sc in [
-            Scenario::Nominal,
-            Scenario::ReducedTime,
-            Scenario::ReducedFuel,
-        ] {
+        for sc in Scenario::ALL {
             for seed in 0..3 {
                 let env = AdrEnv::new(EnvConfig::for_scenario(sc), 300 + seed).unwrap();
                 let n = env.n_debris();

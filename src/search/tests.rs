@@ -927,22 +927,35 @@ fn polish_splits_its_budget_over_two_starts_and_never_ends_below_either() {
                 ..Default::default()
             };
             let unpolished = Beam::new(cfg.clone()).search(&env).reward;
-            let mut beam = Beam::new(BeamConfig {
-                polish: 1001,
-                near: 3,
-                ..cfg
-            });
-            beam.begin_episode(seed);
-            let plan = beam.search(&env);
-            let stats = beam.last.polish;
             // 500 replayed plans at most per start
-            assert!(stats.evals <= 1000, "{stats:?}");
-            assert!(plan.reward >= unpolished - 1e-9, "{sc:?} {seed}");
-            assert!((stats.gain - (plan.reward - unpolished)).abs() < 1e-9);
-            let r = env.play(&plan.actions).expect("valid in the env");
-            assert!((r - plan.reward).abs() < 1e-9, "{sc:?} {seed}");
+            polish_1001_over_starts(&env, cfg, seed, 2, unpolished);
         }
     }
+}
+
+/// `cfg`'s beam polished with 1001 replayed plans (`near = 3`) from its `starts` starts on
+/// `env`: an equal share of the budget at most per start, a valid plan never below
+/// `unpolished`, and the gain it reports.
+fn polish_1001_over_starts(
+    env: &AdrEnv,
+    cfg: BeamConfig,
+    seed: u64,
+    starts: usize,
+    unpolished: f64,
+) {
+    let mut beam = Beam::new(BeamConfig {
+        polish: 1001,
+        near: 3,
+        ..cfg
+    });
+    beam.begin_episode(seed);
+    let plan = beam.search(env);
+    let stats = beam.last.polish;
+    assert!(stats.evals <= 1001 / starts * starts, "{stats:?}");
+    assert!(plan.reward >= unpolished - 1e-9, "{seed}: {plan:?}");
+    assert!((stats.gain - (plan.reward - unpolished)).abs() < 1e-9);
+    let r = env.play(&plan.actions).expect("valid in the env");
+    assert!((r - plan.reward).abs() < 1e-9, "{seed}");
 }
 
 /// `alt_starts`: the first beam's best plans that begin with other actions than its best
@@ -982,22 +995,7 @@ fn alt_starts_are_plans_with_other_first_actions() {
             assert!(alts.windows(2).all(|w| w[0].reward >= w[1].reward));
             // the greedy beam gives none
             assert!(Beam::new(cfg.clone()).beam(&env, true, 2, 3).1.is_empty());
-            let mut beam = Beam::new(BeamConfig {
-                polish: 1001,
-                near: 3,
-                ..cfg
-            });
-            beam.begin_episode(seed);
-            let plan = beam.search(&env);
-            let stats = beam.last.polish;
-            // an equal share for each of the 1 + alts.len() starts
-            assert!(
-                stats.evals <= 1001 / (1 + alts.len()) * (1 + alts.len()),
-                "{stats:?}"
-            );
-            assert!(plan.reward >= best.reward - 1e-9, "{sc:?} {seed}");
-            let r = env.play(&plan.actions).expect("valid in the env");
-            assert!((r - plan.reward).abs() < 1e-9, "{sc:?} {seed}");
+            polish_1001_over_starts(&env, cfg, seed, 1 + alts.len(), best.reward);
         }
     }
     assert!(seen > 0, "some field gave alternative starts");
