@@ -123,7 +123,7 @@ struct Current<'a> {
     debris_after: Vec<usize>,
     /// `chain[p]`: the least Δv and least duration ([`Replay::least`]) of the pairs from
     /// `plan[p]` on through the debris that follow it, up to the next refuel or the end
-    /// (`(0, 0)` when a refuel or the end comes next), for [`Replay::must_fail_then`].
+    /// (`(0, 0)` when a refuel or the end comes next), for [`Search::tail_must_fail`].
     chain: Vec<(f64, f64)>,
     /// `reach[p]`: the debris valid at `states[p]`, cheapest first by greedy-ratio's cost,
     /// once a search with [`LocalConfig::near`] has asked (kept while `states[p]` is).
@@ -309,7 +309,6 @@ impl<'a> Search<'a> {
         let r = &self.scratch;
         let n = r.n_debris();
         let (mut at, mut sum) = (r.at(), (0.0, 0.0));
-        let h = self.head.len();
         if done < h {
             for &a in &self.head[done..] {
                 if a >= n {
