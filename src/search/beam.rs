@@ -263,28 +263,24 @@ impl Beam {
             for (i, c) in children.iter().enumerate() {
                 let done = c.completion.as_ref().expect("every child completed");
                 let total = c.reward + done.reward;
+                // the child's complete plan: its actions, then its completion's
+                let whole = || {
+                    let mut actions = c.actions.clone();
+                    actions.extend_from_slice(&done.actions);
+                    Plan {
+                        actions,
+                        reward: total,
+                    }
+                };
                 if alt_starts > 0
                     && by_first
                         .get(&c.actions[0])
                         .is_none_or(|p| total > p.reward + 1e-9)
                 {
-                    let mut actions = c.actions.clone();
-                    actions.extend_from_slice(&done.actions);
-                    by_first.insert(
-                        c.actions[0],
-                        Plan {
-                            actions,
-                            reward: total,
-                        },
-                    );
+                    by_first.insert(c.actions[0], whole());
                 }
                 if total > best.reward + 1e-9 {
-                    let mut actions = c.actions.clone();
-                    actions.extend_from_slice(&done.actions);
-                    best = Plan {
-                        actions,
-                        reward: total,
-                    };
+                    best = whole();
                 }
                 if !c.env.is_done() {
                     scored.push((total, slack(&c.env), i));

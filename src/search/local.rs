@@ -160,21 +160,21 @@ impl<'a> Current<'a> {
                 self.reach_refuel.push(None);
             }
         }
-        let n = self.states[0].n_debris();
-        self.debris_after.clear();
-        self.debris_after.resize(self.plan.len() + 1, 0);
-        for q in (0..self.plan.len()).rev() {
-            self.debris_after[q] = self.debris_after[q + 1] + usize::from(self.plan[q] < n);
-        }
         let (root, len) = (&self.states[0], self.plan.len());
+        let n = root.n_debris();
+        self.debris_after.clear();
+        self.debris_after.resize(len + 1, 0);
         self.chain.clear();
         self.chain.resize(len + 1, (0.0, 0.0));
-        for q in (0..len.saturating_sub(1)).rev() {
-            let (a, b) = (self.plan[q], self.plan[q + 1]);
-            if b < n {
-                let (ldv, ldt) = root.least(a, b);
-                let (dv, dt) = self.chain[q + 1];
-                self.chain[q] = (ldv + dv, ldt + dt);
+        for q in (0..len).rev() {
+            self.debris_after[q] = self.debris_after[q + 1] + usize::from(self.plan[q] < n);
+            match self.plan.get(q + 1) {
+                Some(&b) if b < n => {
+                    let (ldv, ldt) = root.least(self.plan[q], b);
+                    let (dv, dt) = self.chain[q + 1];
+                    self.chain[q] = (ldv + dv, ldt + dt);
+                }
+                _ => {}
             }
         }
     }
