@@ -55,7 +55,7 @@ pub const PLANNERS: [(&str, &str); 14] = [
     ),
     (
         "beam",
-        "beam search over partial plans; width=16, top_k=0 (all), dedup=true, base=greedy-ratio|greedy-dv|greedy-time, policy=CHECKPOINT (network completions instead of base), polish=0 (local search on the best plan: changed plans replayed), kick=3 (most actions a ruin-and-recreate kick removes), near=0 (that search tries only the near debris cheapest to reach; 0: all), refuel_pairs=false (it also tries a refuel then a debris near the station as one change), greedy_width=0 (a second beam over greedy-ratio of this width, greedy_top_k=8, whose best plan is a second start of that search, each start with half of polish), alt_starts=0 (more starts: the first beam's best plans with other first actions, up to this many; polish split equally over all starts), seed=0 (mixed into the episode's seed for that search's kicks: another seed, another local search), reuse=true (a child following its parent's completion takes the rest of it)",
+        "beam search over partial plans; width=16, top_k=0 (all), dedup=true, base=greedy-ratio|greedy-dv|greedy-time, policy=CHECKPOINT (network completions instead of base), polish=0 (local search on the best plan: changed plans replayed), kick=3 (most actions a ruin-and-recreate kick removes), near=0 (that search tries only the near debris cheapest to reach; 0: all), refuel_pairs=false (it also tries a refuel then a debris near the station as one change), greedy_width=0 (a second beam over greedy-ratio of this width, greedy_top_k=8, whose best plan is a second start of that search, each start with half of polish), alt_starts=0 (more starts: the first beam's best plans with other first actions, up to this many; polish split equally over all starts), relink=0 (replayed plans of polish kept for path relinking: the local search from the best crossing of the two best polished starts; needs two starts), seed=0 (mixed into the episode's seed for that search's kicks: another seed, another local search), reuse=true (a child following its parent's completion takes the rest of it)",
     ),
     (
         "policy-rollout",
@@ -492,8 +492,16 @@ impl Registry {
                 let refuel_pairs = p.flag("refuel_pairs", d.refuel_pairs)?;
                 let seed = p.get("seed", d.seed, "a whole number")?;
                 let alt_starts = p.count("alt_starts", d.alt_starts, 0)?;
+                let relink = p.count("relink", d.relink, 0)?;
+                if relink > polish {
+                    return Err(p.err(
+                        "relink",
+                        format!("must be at most polish ({polish}), got {relink}"),
+                    ));
+                }
                 let cfg = BeamConfig {
                     alt_starts,
+                    relink,
                     width,
                     top_k,
                     dedup,
@@ -681,6 +689,13 @@ mod tests {
         assert!(e.contains("beam.width") && e.contains("`wide`"), "{e}");
         let e = labels(&["beam:width=0"]).unwrap_err().to_string();
         assert!(e.contains("beam.width") && e.contains("at least 1"), "{e}");
+        let e = labels(&["beam:polish=100", "relink=101"])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("beam.relink") && e.contains("at most polish (100)"),
+            "{e}"
+        );
         let e = labels(&["beam:seed=-1"]).unwrap_err().to_string();
         assert!(e.contains("beam.seed") && e.contains("`-1`"), "{e}");
         let e = labels(&["puct:backup=median"]).unwrap_err().to_string();

@@ -36,6 +36,15 @@
 //! start stalls on a plateau (`configs/planners.toml`). With `alt_starts`, the first beam's
 //! best plans that begin with other actions are further starts (the budget split equally
 //! over all of them).
+//!
+//! With `relink` (and two starts or more), that many of `polish`'s replayed plans are kept back
+//! for path relinking: after the starts are polished, the two best results are crossed at every
+//! debris they share (one plan's actions up to it, then the other's after it, minus the debris
+//! already visited; [`local::crossovers`]), each crossing is replayed with its invalid actions
+//! dropped, and the best one that is neither parent is a further start of the local search with
+//! the rest of the kept budget. Two local optima from different starts often share most of
+//! their debris in different orders; a crossing starts between them, where neither descent
+//! went (`configs/planners.toml` for what it gave on held-out fields).
 
 use std::collections::{BTreeMap, HashMap};
 
@@ -83,6 +92,9 @@ pub struct BeamConfig {
     /// other than that of the first beam's best plan, the best complete plan that beam saw
     /// starting with it, most reward first (ties: the lower first action).
     pub alt_starts: usize,
+    /// Replayed plans of `polish` kept for path relinking (module docs; 0: none); at most
+    /// `polish`, used only with two starts or more.
+    pub relink: usize,
 }
 
 impl BeamConfig {
@@ -114,6 +126,7 @@ impl Default for BeamConfig {
             reuse: true,
             seed: 0,
             alt_starts: 0,
+            relink: 0,
         }
     }
 }
@@ -312,7 +325,13 @@ impl Beam {
     /// The local search from each of `starts` with an equal share of `polish`; the best result
     /// (ties: the earlier start).
     fn polish(&mut self, root: &AdrEnv, starts: Vec<Plan>) -> Plan {
-        let share = self.cfg.polish / starts.len();
+        let relink = if starts.len() >= 2 {
+            self.cfg.relink.min(self.cfg.polish)
+        } else {
+            0
+        };
+        let n_starts = starts.len();
+        let share = (self.cfg.polish - relink) / n_starts;
         let from = best_of(&starts).reward;
         let mut polished = Vec::with_capacity(starts.len());
         for (i, start) in starts.into_iter().enumerate() {
@@ -320,16 +339,76 @@ impl Beam {
                 .cfg
                 .local(share, kick_seed(self.seed, self.cfg.seed, i));
             let (plan, stats) = local::improve(root, start, &cfg);
-            let p = &mut self.last.polish;
-            p.evals += stats.evals;
-            p.accepted += stats.accepted;
-            p.kicks += stats.kicks;
-            p.bounded += stats.bounded;
+            self.count(&stats);
+            polished.push(plan);
+        }
+        if relink > 0
+            && let Some(plan) = self.relink(root, &polished, relink, n_starts)
+        {
             polished.push(plan);
         }
         let out = best_of(&polished).clone();
         self.last.polish.gain = out.reward - from;
         out
+    }
+
+    /// Path relinking between the two best of `polished` with `budget` replayed plans (module
+    /// docs), its local search seeded as start `start`; the plan it ends with, if it is a complete
+    /// plan.
+    fn relink(
+        &mut self,
+        root: &AdrEnv,
+        polished: &[Plan],
+        budget: usize,
+        start: usize,
+    ) -> Option<Plan> {
+        // the two of most reward (ties: the earlier)
+        let mut order: Vec<&Plan> = polished.iter().collect();
+        order.sort_by(|a, b| b.reward.total_cmp(&a.reward));
+        let (a, b) = (&order[0].actions, &order[1].actions);
+        let n = root.n_debris();
+        let mut used = 0;
+        let mut best: Option<(Plan, f64)> = None;
+        for child in local::crossovers(a, b, n)
+            .into_iter()
+            .chain(local::crossovers(b, a, n))
+        {
+            if used >= budget {
+                break;
+            }
+            used += 1;
+            let (c, slack) = local::replayed(root, &child);
+            if c.actions == *a || c.actions == *b {
+                continue;
+            }
+            let better = best.as_ref().is_none_or(|(p, s)| {
+                c.reward > p.reward + 1e-9 || (c.reward > p.reward - 1e-9 && slack > *s + 1e-12)
+            });
+            if better {
+                best = Some((c, slack));
+            }
+        }
+        self.last.polish.evals += used;
+        let (child, _) = best?;
+        let cfg = self
+            .cfg
+            .local(budget - used, kick_seed(self.seed, self.cfg.seed, start));
+        let (plan, stats) = local::improve(root, child, &cfg);
+        self.count(&stats);
+        // the local search returns a start it cannot better as it came, and a crossing's
+        // replay need not end the episode
+        root.play_out(&plan.actions)
+            .is_ok_and(|(_, end)| end.is_done())
+            .then_some(plan)
+    }
+
+    /// Add one local search's counts to the last search's.
+    fn count(&mut self, stats: &LocalStats) {
+        let p = &mut self.last.polish;
+        p.evals += stats.evals;
+        p.accepted += stats.accepted;
+        p.kicks += stats.kicks;
+        p.bounded += stats.bounded;
     }
 }
 

@@ -554,6 +554,54 @@ impl<'a> Search<'a> {
     }
 }
 
+/// The crossings of plan `a` with plan `b` (actions from one state; `n` the refuel action): at
+/// each debris of `a` that `b` also visits, `a`'s actions up to it and then `b`'s after it,
+/// less the debris `a`'s part already visited; in `a`'s order, without the crossings equal to
+/// `a` or `b`.
+pub fn crossovers(a: &[usize], b: &[usize], n: usize) -> Vec<Vec<usize>> {
+    let mut out = Vec::new();
+    for (i, &d) in a.iter().enumerate() {
+        if d >= n {
+            continue;
+        }
+        let Some(j) = b.iter().position(|&e| e == d) else {
+            continue;
+        };
+        let head = &a[..=i];
+        let child: Vec<usize> = head
+            .iter()
+            .copied()
+            .chain(
+                b[j + 1..]
+                    .iter()
+                    .copied()
+                    .filter(|&e| e >= n || !head.contains(&e)),
+            )
+            .collect();
+        if child != a && child != b {
+            out.push(child);
+        }
+    }
+    out
+}
+
+/// `actions` replayed from `root`'s state with the actions that are invalid where they come
+/// dropped: the plan that is left, and the resource slack it ends with (the local search's tie
+/// break). The plan need not end the episode.
+pub fn replayed(root: &AdrEnv, actions: &[usize]) -> (Plan, f64) {
+    let r0 = root.replay();
+    let mut memo = TransferMemo::new(&r0, 0);
+    let cur = Current::new(&r0, actions, &mut memo);
+    let v = cur.value();
+    (
+        Plan {
+            actions: cur.plan,
+            reward: v.reward,
+        },
+        v.slack,
+    )
+}
+
 /// Improve `plan`, a plan from `root`'s state, by local search (module docs). The result is
 /// never worse than `plan`, and it is checked by replaying it through `root` itself: should
 /// that replay ever disagree, or leave the episode unfinished, `plan` is returned unchanged.

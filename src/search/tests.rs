@@ -129,6 +129,20 @@ fn planners() -> Vec<(&'static str, Box<dyn Planner>)> {
             })),
         ),
         (
+            "beam-net-relink",
+            Box::new(Beam::new(BeamConfig {
+                width: 1,
+                top_k: 3,
+                base: BaseSpec::Net(net()),
+                polish: 300,
+                near: 2,
+                greedy_width: 2,
+                greedy_top_k: 3,
+                relink: 150,
+                ..Default::default()
+            })),
+        ),
+        (
             "policy-rollout",
             Box::new(PolicyRollout::new(RolloutConfig {
                 top_k: 0,
@@ -956,6 +970,98 @@ fn polish_1001_over_starts(
     assert!((stats.gain - (plan.reward - unpolished)).abs() < 1e-9);
     let r = env.play(&plan.actions).expect("valid in the env");
     assert!((r - plan.reward).abs() < 1e-9, "{seed}");
+}
+
+/// Crossings by hand: at each debris of the first plan the second visits too, the first's
+/// actions up to it and the second's after it less those already visited; refuels are kept.
+#[test]
+fn crossovers_join_one_plan_to_the_other_at_shared_debris() {
+    let n = 10;
+    let (a, b) = ([1, 2, 3, 4], [5, 3, 2, 6]);
+    assert_eq!(
+        local::crossovers(&a, &b, n),
+        [vec![1, 2, 6], vec![1, 2, 3, 6]]
+    );
+    assert_eq!(
+        local::crossovers(&b, &a, n),
+        [vec![5, 3, 4], vec![5, 3, 2, 4]]
+    );
+    // the refuel (action n) is never a crossing point and never dropped
+    assert_eq!(
+        local::crossovers(&[1, n, 2], &[2, n, 3], n),
+        [vec![1, n, 2, n, 3]]
+    );
+    // a crossing equal to a parent is left out: b after its last debris is a's tail
+    assert!(local::crossovers(&[1, 2], &[2], n).is_empty());
+    assert!(local::crossovers(&[1, 2], &[3, 4], n).is_empty());
+}
+
+/// `replayed` keeps a valid plan as it is, with the env's reward, and drops a debris that
+/// comes again (visited, so invalid) without stopping the rest.
+#[test]
+fn replayed_drops_only_the_invalid_actions() {
+    for sc in SCENARIOS {
+        let env = env_of(sc, 20, 3);
+        let plan = Beam::new(BeamConfig {
+            width: 2,
+            top_k: 3,
+            ..Default::default()
+        })
+        .search(&env);
+        let (same, _) = local::replayed(&env, &plan.actions);
+        assert_eq!(same, plan, "{sc:?}");
+        let mut twice = plan.actions.clone();
+        twice.insert(2, plan.actions[0]);
+        let (fixed, _) = local::replayed(&env, &twice);
+        assert_eq!(fixed.actions, plan.actions, "{sc:?}");
+        assert!((fixed.reward - plan.reward).abs() < 1e-9);
+    }
+}
+
+/// `relink`: kept out of `polish`, it never ends below the same two starts polished with the
+/// rest of the budget (the same kick seeds), stays within the budget, and plays a valid plan,
+/// the same one every time.
+#[test]
+fn relinking_never_ends_below_its_polished_starts() {
+    let mut gained = 0;
+    for sc in SCENARIOS {
+        for seed in 0..4 {
+            let env = env_of(sc, 20, seed);
+            let cfg = BeamConfig {
+                width: 1,
+                top_k: 3,
+                base: BaseSpec::Net(net()),
+                greedy_width: 2,
+                greedy_top_k: 3,
+                polish: 600,
+                near: 3,
+                ..Default::default()
+            };
+            let run = |cfg: BeamConfig| {
+                let mut beam = Beam::new(cfg);
+                beam.begin_episode(seed);
+                let plan = beam.search(&env);
+                (plan, beam.last.polish)
+            };
+            let (without, _) = run(cfg.clone());
+            let relinked = BeamConfig {
+                polish: 1000,
+                relink: 400,
+                ..cfg
+            };
+            let (plan, stats) = run(relinked.clone());
+            assert!(stats.evals <= 1000, "{sc:?} {seed}: {stats:?}");
+            assert!(
+                plan.reward >= without.reward - 1e-9,
+                "{sc:?} {seed}: {plan:?} against {without:?}"
+            );
+            gained += usize::from(plan.reward > without.reward + 1e-9);
+            let r = env.play(&plan.actions).expect("valid in the env");
+            assert!((r - plan.reward).abs() < 1e-9, "{sc:?} {seed}");
+            assert_eq!(run(relinked).0, plan, "{sc:?} {seed}: deterministic");
+        }
+    }
+    eprintln!("relinking gained on {gained} of 12 fields");
 }
 
 /// `alt_starts`: the first beam's best plans that begin with other actions than its best
