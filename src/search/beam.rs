@@ -93,7 +93,8 @@ pub struct BeamConfig {
     /// starting with it, most reward first (ties: the lower first action).
     pub alt_starts: usize,
     /// Replayed plans of `polish` kept for path relinking (module docs; 0: none); at most
-    /// `polish`, used only with two starts or more.
+    /// `polish`, kept back only with two starts or more, and left unspent when every crossing
+    /// replays to one of its parents (two starts that ended on the same plan).
     pub relink: usize,
 }
 
@@ -322,8 +323,8 @@ impl Beam {
         (best, alts)
     }
 
-    /// The local search from each of `starts` with an equal share of `polish`; the best result
-    /// (ties: the earlier start).
+    /// The local search from each of `starts` with an equal share of `polish` (less `relink`,
+    /// then spent on path relinking); the best result (ties: the earlier start).
     fn polish(&mut self, root: &AdrEnv, starts: Vec<Plan>) -> Plan {
         let relink = if starts.len() >= 2 {
             self.cfg.relink.min(self.cfg.polish)

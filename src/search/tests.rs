@@ -1020,7 +1020,7 @@ fn replayed_drops_only_the_invalid_actions() {
 
 /// `relink`: kept out of `polish`, it never ends below the same two starts polished with the
 /// rest of the budget (the same kick seeds), stays within the budget, and plays a valid plan,
-/// the same one every time.
+/// the same one every time; on some field it ends above them.
 #[test]
 fn relinking_never_ends_below_its_polished_starts() {
     let mut gained = 0;
@@ -1061,7 +1061,9 @@ fn relinking_never_ends_below_its_polished_starts() {
             assert_eq!(run(relinked).0, plan, "{sc:?} {seed}: deterministic");
         }
     }
-    eprintln!("relinking gained on {gained} of 12 fields");
+    // and it is not a no-op: on one of these fields (this version) a crossing's search ends
+    // above both polished starts
+    assert!(gained > 0, "relinking never ended above its starts");
 }
 
 /// `alt_starts`: the first beam's best plans that begin with other actions than its best
