@@ -369,7 +369,7 @@ impl Beam {
         let (a, b) = (&order[0].actions, &order[1].actions);
         let n = root.n_debris();
         let mut used = 0;
-        let mut best: Option<(Plan, f64)> = None;
+        let mut best: Option<(Vec<usize>, local::Value)> = None;
         for child in local::crossovers(a, b, n)
             .into_iter()
             .chain(local::crossovers(b, a, n))
@@ -378,19 +378,20 @@ impl Beam {
                 break;
             }
             used += 1;
-            let (c, slack) = local::replayed(root, &child);
-            if c.actions == *a || c.actions == *b {
+            let (c, v) = local::replayed(root, &child);
+            if c == *a || c == *b {
                 continue;
             }
-            let better = best.as_ref().is_none_or(|(p, s)| {
-                c.reward > p.reward + 1e-9 || (c.reward > p.reward - 1e-9 && slack > *s + 1e-12)
-            });
-            if better {
-                best = Some((c, slack));
+            if best.as_ref().is_none_or(|(_, b)| v.better_than(*b)) {
+                best = Some((c, v));
             }
         }
         self.last.polish.evals += used;
-        let (child, _) = best?;
+        let (actions, v) = best?;
+        let child = Plan {
+            actions,
+            reward: v.reward,
+        };
         let cfg = self
             .cfg
             .local(budget - used, kick_seed(self.seed, self.cfg.seed, start));

@@ -98,15 +98,18 @@ pub struct LocalStats {
     pub gain: f64,
 }
 
-/// Reward, then end slack.
+/// What the local search compares plans by: reward, then end slack.
 #[derive(Clone, Copy, Debug)]
-struct Value {
-    reward: f64,
-    slack: f64,
+pub struct Value {
+    /// The plan's summed reward.
+    pub reward: f64,
+    /// The resource slack it ends with ([`Replay::slack`](crate::env::Replay::slack)).
+    pub slack: f64,
 }
 
 impl Value {
-    fn better_than(self, o: Value) -> bool {
+    /// More reward, or the same reward (to 1e-9) and more slack.
+    pub fn better_than(self, o: Value) -> bool {
         self.reward > o.reward + 1e-9
             || (self.reward > o.reward - 1e-9 && self.slack > o.slack + 1e-12)
     }
@@ -586,20 +589,13 @@ pub fn crossovers(a: &[usize], b: &[usize], n: usize) -> Vec<Vec<usize>> {
 }
 
 /// `actions` replayed from `root`'s state with the actions that are invalid where they come
-/// dropped: the plan that is left, and the resource slack it ends with (the local search's tie
-/// break). The plan need not end the episode.
-pub fn replayed(root: &AdrEnv, actions: &[usize]) -> (Plan, f64) {
+/// dropped: the actions that are left and their [`Value`]. They need not end the episode.
+pub fn replayed(root: &AdrEnv, actions: &[usize]) -> (Vec<usize>, Value) {
     let r0 = root.replay();
     let mut memo = TransferMemo::new(&r0, 0);
     let cur = Current::new(&r0, actions, &mut memo);
     let v = cur.value();
-    (
-        Plan {
-            actions: cur.plan,
-            reward: v.reward,
-        },
-        v.slack,
-    )
+    (cur.plan, v)
 }
 
 /// Improve `plan`, a plan from `root`'s state, by local search (module docs). The result is

@@ -1008,13 +1008,17 @@ fn replayed_drops_only_the_invalid_actions() {
             ..Default::default()
         })
         .search(&env);
-        let (same, _) = local::replayed(&env, &plan.actions);
-        assert_eq!(same, plan, "{sc:?}");
+        let (same, v) = local::replayed(&env, &plan.actions);
+        assert_eq!(
+            (same, v.reward),
+            (plan.actions.clone(), plan.reward),
+            "{sc:?}"
+        );
         let mut twice = plan.actions.clone();
         twice.insert(2, plan.actions[0]);
-        let (fixed, _) = local::replayed(&env, &twice);
-        assert_eq!(fixed.actions, plan.actions, "{sc:?}");
-        assert!((fixed.reward - plan.reward).abs() < 1e-9);
+        let (fixed, v) = local::replayed(&env, &twice);
+        assert_eq!(fixed, plan.actions, "{sc:?}");
+        assert!((v.reward - plan.reward).abs() < 1e-9);
     }
 }
 
