@@ -55,7 +55,7 @@ pub const PLANNERS: [(&str, &str); 14] = [
     ),
     (
         "beam",
-        "beam search over partial plans; width=16, top_k=0 (all), dedup=true, base=greedy-ratio|greedy-dv|greedy-time, policy=CHECKPOINT (network completions instead of base), polish=0 (local search on the best plan: changed plans replayed), kick=3 (most actions a ruin-and-recreate kick removes), near=0 (that search tries only the near debris cheapest to reach; 0: all), refuel_pairs=false (it also tries a refuel then a debris near the station as one change), greedy_width=0 (a second beam over greedy-ratio of this width, greedy_top_k=8, whose best plan is a second start of that search, each start with half of polish), alt_starts=0 (more starts: the first beam's best plans with other first actions, up to this many; polish split equally over all starts), relink=0 (replayed plans of polish kept for path relinking: the local search from the best crossing of the two best polished starts; needs two starts), seed=0 (mixed into the episode's seed for that search's kicks: another seed, another local search), reuse=true (a child following its parent's completion takes the rest of it)",
+        "beam search over partial plans; width=16, top_k=0 (all), dedup=true, base=greedy-ratio|greedy-dv|greedy-time, policy=CHECKPOINT (network completions instead of base), polish=0 (local search on the best plan: changed plans replayed), kick=3 (most actions a ruin-and-recreate kick removes), near=0 (that search tries only the near debris cheapest to reach; 0: all), refuel_pairs=false (it also tries a refuel then a debris near the station as one change), greedy_width=0 (a second beam over greedy-ratio of this width, greedy_top_k=8, whose best plan is a second start of that search, each start with half of polish), alt_starts=0 (more starts: the first beam's best plans with other first actions, up to this many; polish split equally over all starts), relink=0 (replayed plans of polish kept for path relinking: the local search from the best crossing of the two best polished starts; needs two starts), lag=0 (hours: that search gives up a replay that reaches one of the plan's own actions this much later than the plan did, a heuristic cut; 0: never), seed=0 (mixed into the episode's seed for that search's kicks: another seed, another local search), reuse=true (a child following its parent's completion takes the rest of it)",
     ),
     (
         "policy-rollout",
@@ -493,6 +493,7 @@ impl Registry {
                 let seed = p.get("seed", d.seed, "a whole number")?;
                 let alt_starts = p.count("alt_starts", d.alt_starts, 0)?;
                 let relink = p.count("relink", d.relink, 0)?;
+                let lag = p.real("lag", d.lag, 0.0, 1e6)?;
                 if relink > polish {
                     return Err(p.err(
                         "relink",
@@ -502,6 +503,7 @@ impl Registry {
                 let cfg = BeamConfig {
                     alt_starts,
                     relink,
+                    lag,
                     width,
                     top_k,
                     dedup,
@@ -679,6 +681,8 @@ mod tests {
         assert_eq!(l, ["beam:polish=10", "beam:polish=10,seed=3"]);
         let l = labels(&["beam:alt_starts=0", "beam:alt_starts=1"]).unwrap();
         assert_eq!(l, ["beam", "beam:alt_starts=1"]);
+        let l = labels(&["beam:lag=0", "beam:lag=6"]).unwrap();
+        assert_eq!(l, ["beam", "beam:lag=6"]);
     }
 
     #[test]
@@ -696,6 +700,8 @@ mod tests {
             e.contains("beam.relink") && e.contains("at most polish (100)"),
             "{e}"
         );
+        let e = labels(&["beam:lag=-1"]).unwrap_err().to_string();
+        assert!(e.contains("beam.lag") && e.contains("must lie in"), "{e}");
         let e = labels(&["beam:seed=-1"]).unwrap_err().to_string();
         assert!(e.contains("beam.seed") && e.contains("`-1`"), "{e}");
         let e = labels(&["puct:backup=median"]).unwrap_err().to_string();

@@ -96,6 +96,9 @@ pub struct BeamConfig {
     /// `polish`, kept back only with two starts or more, and left unspent when every crossing
     /// replays to one of its parents (two starts that ended on the same plan).
     pub relink: usize,
+    /// See `polish`: a replay is given up at the first of the plan's own actions it reaches
+    /// more than this many hours after the plan did ([`LocalConfig::lag`]; 0: never).
+    pub lag: f64,
 }
 
 impl BeamConfig {
@@ -107,6 +110,7 @@ impl BeamConfig {
             seed,
             near: self.near,
             refuel_pairs: self.refuel_pairs,
+            lag: self.lag,
         }
     }
 }
@@ -128,6 +132,7 @@ impl Default for BeamConfig {
             seed: 0,
             alt_starts: 0,
             relink: 0,
+            lag: LocalConfig::default().lag,
         }
     }
 }
@@ -411,6 +416,7 @@ impl Beam {
         p.accepted += stats.accepted;
         p.kicks += stats.kicks;
         p.bounded += stats.bounded;
+        p.lagged += stats.lagged;
     }
 }
 

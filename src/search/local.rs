@@ -25,6 +25,14 @@
 //! same steps up to there, and about 60 % of the lookups are answered from it (the same
 //! search again, in about a quarter less time).
 //!
+//! With [`LocalConfig::lag`], a replay is also given up at the first of the plan's own actions
+//! that it reaches more than `lag` hours later than the plan did (counted as replayed). That
+//! is a heuristic, not a bound: a later chaser can still catch up, as phasing times differ from
+//! one transfer to the next, and such a change is then missed. On held-out nominal fields a
+//! lag of 6 hours took about a quarter off the time of the all-round row's search at the same
+//! visits within noise, 3 hours missed too much, and on reduced-fuel missions even 20 hours
+//! lost visits (`configs/planners.toml`).
+//!
 //! The descent takes changes that add reward first, anywhere in the plan (tried from the
 //! plan's end back to its start: a late change replays less and disturbs less), and a change that
 //! only adds slack when there is none (a slack change early in the plan can shift the timing of
@@ -68,6 +76,9 @@ pub struct LocalConfig {
     /// Also try, as one change that can add reward, a refuel followed by one of the `near`
     /// unvisited debris cheapest to reach from the station (with `near > 0`).
     pub refuel_pairs: bool,
+    /// Give up a replay at the first of the plan's own actions it reaches more than this many
+    /// hours after the plan did (module docs; 0: never).
+    pub lag: f64,
 }
 
 impl Default for LocalConfig {
@@ -78,6 +89,7 @@ impl Default for LocalConfig {
             seed: 0,
             near: 0,
             refuel_pairs: false,
+            lag: 0.0,
         }
     }
 }
@@ -94,6 +106,9 @@ pub struct LocalStats {
     /// Of the changed plans counted in `evals`, those rejected by the bounds of
     /// [`Replay::must_fail`] before their replay reached a dropped debris.
     pub bounded: usize,
+    /// Of the changed plans counted in `evals`, those given up for their lag
+    /// ([`LocalConfig::lag`]).
+    pub lagged: usize,
     /// Reward gained over the starting plan.
     pub gain: f64,
 }
@@ -235,13 +250,16 @@ struct Search<'a> {
     /// The rewards of a visit and of a refuel.
     visit: f64,
     refuel: f64,
+    /// [`LocalConfig::lag`] in seconds (+∞: never).
+    lag_s: f64,
 }
 
 impl<'a> Search<'a> {
     /// Value of `cur` with its actions from `p` on replaced by `head` then `cur.plan[rest..]`;
     /// `None` when `head`'s first action is invalid at `p` (the change would be a no-op), when
     /// the replay can no longer reach `need` reward (each dropped debris lowers what it can
-    /// reach; the rest of the replay is skipped), or when the budget is spent.
+    /// reach; the rest of the replay is skipped), when it falls more than the lag behind the
+    /// plan ([`LocalConfig::lag`]), or when the budget is spent.
     fn try_change(&mut self, cur: &Current<'a>, p: usize, rest: usize, need: f64) -> Option<Value> {
         if self.stats.evals >= self.budget {
             return None;
@@ -259,11 +277,20 @@ impl<'a> Search<'a> {
         } else {
             f64::INFINITY
         };
+        let h = self.head.len();
         let seq = || self.head.iter().chain(&cur.plan[rest..]).copied();
         for (i, a) in seq().enumerate() {
             match self.scratch.step_memo(a, &mut self.memo) {
                 Some(r) => {
                     reward += r;
+                    // past the head, step i took the plan's own action rest + i - h
+                    if i >= h
+                        && self.scratch.t_s() > cur.states[rest + i - h + 1].t_s() + self.lag_s
+                    {
+                        self.stats.evals += 1;
+                        self.stats.lagged += 1;
+                        return None;
+                    }
                     // the replay would end at its first dropped debris when that drop already
                     // leaves `need` out of reach; and when the bounds say a debris among the
                     // next ones must drop, it is judged now, as that replay would judge it
@@ -627,6 +654,11 @@ pub(super) fn improve_memo(
         budget: cfg.evals,
         visit: root.config().reward_visit,
         refuel: root.config().reward_refuel,
+        lag_s: if cfg.lag > 0.0 {
+            cfg.lag * 3600.0
+        } else {
+            f64::INFINITY
+        },
     };
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     search.descend(&mut cur);
@@ -720,6 +752,7 @@ mod tests {
                     budget: 0,
                     visit: 1.0,
                     refuel: 0.0,
+                    lag_s: f64::INFINITY,
                 };
                 let len = cur.plan.len();
                 for p in 0..=len {
@@ -763,5 +796,82 @@ mod tests {
             }
         }
         assert!(said > asked / 50 && said < asked, "{said} of {asked}");
+    }
+
+    /// With a lag, a replay is given up exactly when one of the plan's own actions comes more
+    /// than the lag after it came in the plan: on greedy plans of each mission, for random
+    /// insertions and replacements (a debris or a refuel), the largest such delay of the
+    /// replay, stepped here without the search's memo, is found; a lag just above it gives the
+    /// unlagged replay's value, one just below it gives the replay up (and counts it).
+    #[test]
+    fn a_replay_is_given_up_exactly_when_it_lags_the_plan() {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let (mut cut, mut tried) = (0, 0);
+        for sc in Scenario::ALL {
+            for seed in 0..2 {
+                let env = AdrEnv::new(EnvConfig::for_scenario(sc), 400 + seed).unwrap();
+                let n = env.n_debris();
+                let r0 = env.replay();
+                let mut plan = Vec::new();
+                greedy_replay_completion(&mut r0.clone(), Score::Ratio, Some(&mut plan));
+                let mut memo = TransferMemo::new(&r0, 14);
+                let cur = Current::new(&r0, &plan, &mut memo);
+                let mut search = Search {
+                    scratch: r0.clone(),
+                    memo,
+                    head: Vec::new(),
+                    cands: Vec::new(),
+                    near: 0,
+                    refuel_pairs: false,
+                    stats: LocalStats::default(),
+                    budget: usize::MAX,
+                    visit: 1.0,
+                    refuel: -0.5,
+                    lag_s: f64::INFINITY,
+                };
+                let len = cur.plan.len();
+                for _ in 0..60 {
+                    let p = rng.random_range(0..len);
+                    let a = rng.random_range(0..=n);
+                    let rest = p + rng.random_range(0..2);
+                    // the delay of each of the plan's actions in the replay, at its own index
+                    let mut r = cur.states[p].clone();
+                    if r.step(a).is_none() {
+                        continue;
+                    }
+                    let mut most = f64::NEG_INFINITY;
+                    for (k, &b) in cur.plan[rest..].iter().enumerate() {
+                        if r.step(b).is_some() {
+                            most = most.max(r.t_s() - cur.states[rest + k + 1].t_s());
+                        }
+                    }
+                    search.head.clear();
+                    search.head.push(a);
+                    search.lag_s = f64::INFINITY;
+                    let free = search.try_change(&cur, p, rest, f64::NEG_INFINITY);
+                    let free = free.expect("a valid first action and no reward to reach");
+                    if most == f64::NEG_INFINITY {
+                        continue;
+                    }
+                    tried += 1;
+                    search.lag_s = most + 1.0;
+                    let above = search.try_change(&cur, p, rest, f64::NEG_INFINITY);
+                    let above = above.expect("never later than the lag");
+                    assert!(
+                        above.reward == free.reward && above.slack == free.slack,
+                        "{sc:?} {seed}: {above:?} against {free:?}"
+                    );
+                    if most > 1.0 {
+                        let lagged = search.stats.lagged;
+                        search.lag_s = most - 1.0;
+                        let below = search.try_change(&cur, p, rest, f64::NEG_INFINITY);
+                        assert!(below.is_none(), "{sc:?} {seed} p {p} a {a}: {most} s late");
+                        assert_eq!(search.stats.lagged, lagged + 1);
+                        cut += 1;
+                    }
+                }
+            }
+        }
+        assert!(cut > tried / 4 && tried > 100, "{cut} of {tried}");
     }
 }

@@ -143,6 +143,17 @@ fn planners() -> Vec<(&'static str, Box<dyn Planner>)> {
             })),
         ),
         (
+            "beam-lagged",
+            Box::new(Beam::new(BeamConfig {
+                width: 1,
+                top_k: 3,
+                polish: 300,
+                near: 2,
+                lag: 1.0,
+                ..Default::default()
+            })),
+        ),
+        (
             "policy-rollout",
             Box::new(PolicyRollout::new(RolloutConfig {
                 top_k: 0,
@@ -768,7 +779,7 @@ fn puct_with_every_root_action_evaluated_is_the_one_step_lookahead() {
 #[test]
 fn local_search_returns_a_valid_plan_never_worse_than_its_start() {
     use crate::search::local::{LocalConfig, improve};
-    let (mut bounded, mut evals) = (0, 0);
+    let (mut bounded, mut evals, mut lagged) = (0, 0, 0);
     for sc in SCENARIOS {
         for seed in 0..3 {
             let env = env_of(sc, 30, seed);
@@ -779,12 +790,14 @@ fn local_search_returns_a_valid_plan_never_worse_than_its_start() {
                 start,
                 "evals = 0 changes nothing"
             );
-            // every unvisited debris, or only the 3 cheapest to reach, at each position
-            for near in [0, 3] {
+            // every unvisited debris, or only the 3 cheapest to reach, at each position; and
+            // replays given up 2 hours behind the plan
+            for (near, lag) in [(0, 0.0), (3, 0.0), (3, 2.0)] {
                 let cfg = LocalConfig {
                     evals: 2000,
                     seed,
                     near,
+                    lag,
                     ..Default::default()
                 };
                 let (plan, stats) = improve(&env, start.clone(), &cfg);
@@ -797,13 +810,16 @@ fn local_search_returns_a_valid_plan_never_worse_than_its_start() {
                 assert!((r - plan.reward).abs() < 1e-9, "{sc:?} {seed}");
                 assert!((stats.gain - (plan.reward - start.reward)).abs() < 1e-9);
                 assert_eq!(improve(&env, start.clone(), &cfg).0, plan, "deterministic");
-                assert!(stats.bounded <= stats.evals, "{stats:?}");
+                assert!(stats.bounded + stats.lagged <= stats.evals, "{stats:?}");
+                assert!(lag > 0.0 || stats.lagged == 0, "{stats:?}");
                 (bounded, evals) = (bounded + stats.bounded, evals + stats.evals);
+                lagged += stats.lagged;
             }
         }
     }
     // the bounds judged some changes without a replay, not all
     assert!(bounded > 0 && bounded < evals, "{bounded} of {evals}");
+    assert!(lagged > 0, "a lag of 2 hours gave up no replay");
 }
 
 /// The transfer memo changes the local search's speed and nothing else: with no memo, with 2
