@@ -724,6 +724,30 @@ mod tests {
     use crate::baselines::{Score, greedy_replay_completion};
     use crate::env::{EnvConfig, Scenario};
 
+    /// Greedy-ratio's plan of `env` as a search's current plan, and a search over it with no
+    /// memo and no budget limit (the tests call its steps one by one).
+    fn greedy_setup(env: &AdrEnv) -> (Current<'_>, Search<'_>) {
+        let r0 = env.replay();
+        let mut plan = Vec::new();
+        greedy_replay_completion(&mut r0.clone(), Score::Ratio, Some(&mut plan));
+        let mut memo = TransferMemo::new(&r0, 0);
+        let cur = Current::new(&r0, &plan, &mut memo);
+        let search = Search {
+            scratch: r0.clone(),
+            memo,
+            head: Vec::new(),
+            cands: Vec::new(),
+            near: 0,
+            refuel_pairs: false,
+            stats: LocalStats::default(),
+            budget: usize::MAX,
+            visit: env.config().reward_visit,
+            refuel: env.config().reward_refuel,
+            lag_s: f64::INFINITY,
+        };
+        (cur, search)
+    }
+
     /// The bound a replay asks at every step, from the sums `Current` keeps for its plan, is
     /// [`Replay::must_fail`] over the rest of the replay: on greedy plans of each mission, at
     /// every position, for random heads (debris and refuels) and every split of a replay
@@ -736,24 +760,7 @@ mod tests {
             for seed in 0..3 {
                 let env = AdrEnv::new(EnvConfig::for_scenario(sc), 300 + seed).unwrap();
                 let n = env.n_debris();
-                let r0 = env.replay();
-                let mut plan = Vec::new();
-                greedy_replay_completion(&mut r0.clone(), Score::Ratio, Some(&mut plan));
-                let mut memo = TransferMemo::new(&r0, 0);
-                let cur = Current::new(&r0, &plan, &mut memo);
-                let mut search = Search {
-                    scratch: r0.clone(),
-                    memo,
-                    head: Vec::new(),
-                    cands: Vec::new(),
-                    near: 0,
-                    refuel_pairs: false,
-                    stats: LocalStats::default(),
-                    budget: 0,
-                    visit: 1.0,
-                    refuel: 0.0,
-                    lag_s: f64::INFINITY,
-                };
+                let (cur, mut search) = greedy_setup(&env);
                 let len = cur.plan.len();
                 for p in 0..=len {
                     for _ in 0..8 {
@@ -801,7 +808,7 @@ mod tests {
     /// With a lag, a replay is given up exactly when one of the plan's own actions comes more
     /// than the lag after it came in the plan: on greedy plans of each mission, for random
     /// insertions and replacements (a debris or a refuel), the largest such delay of the
-    /// replay, stepped here without the search's memo, is found; a lag just above it gives the
+    /// replay, stepped here with `Replay::step`, is found; a lag just above it gives the
     /// unlagged replay's value, one just below it gives the replay up (and counts it).
     #[test]
     fn a_replay_is_given_up_exactly_when_it_lags_the_plan() {
@@ -811,24 +818,7 @@ mod tests {
             for seed in 0..2 {
                 let env = AdrEnv::new(EnvConfig::for_scenario(sc), 400 + seed).unwrap();
                 let n = env.n_debris();
-                let r0 = env.replay();
-                let mut plan = Vec::new();
-                greedy_replay_completion(&mut r0.clone(), Score::Ratio, Some(&mut plan));
-                let mut memo = TransferMemo::new(&r0, 14);
-                let cur = Current::new(&r0, &plan, &mut memo);
-                let mut search = Search {
-                    scratch: r0.clone(),
-                    memo,
-                    head: Vec::new(),
-                    cands: Vec::new(),
-                    near: 0,
-                    refuel_pairs: false,
-                    stats: LocalStats::default(),
-                    budget: usize::MAX,
-                    visit: 1.0,
-                    refuel: -0.5,
-                    lag_s: f64::INFINITY,
-                };
+                let (cur, mut search) = greedy_setup(&env);
                 let len = cur.plan.len();
                 for _ in 0..60 {
                     let p = rng.random_range(0..len);
