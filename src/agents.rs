@@ -55,7 +55,7 @@ pub const PLANNERS: [(&str, &str); 14] = [
     ),
     (
         "beam",
-        "beam search over partial plans; width=16, top_k=0 (all), dedup=true, base=greedy-ratio|greedy-dv|greedy-time, policy=CHECKPOINT (network completions instead of base), polish=0 (local search on the best plan: changed plans replayed), kick=3 (most actions a ruin-and-recreate kick removes), near=0 (that search tries only the near debris cheapest to reach; 0: all), refuel_pairs=false (it also tries a refuel then a debris near the station as one change), greedy_width=0 (a second beam over greedy-ratio of this width, greedy_top_k=8, whose best plan is a second start of that search, each start with half of polish), alt_starts=0 (more starts: the first beam's best plans with other first actions, up to this many; polish split equally over all starts), relink=0 (replayed plans of polish kept for path relinking: the local search from the best crossing of the two best polished starts; needs two starts), lag=0 (hours: that search gives up a replay that reaches one of the plan's own actions this much later than the plan did, a heuristic cut; 0: never), seed=0 (mixed into the episode's seed for that search's kicks: another seed, another local search), reuse=true (a child following its parent's completion takes the rest of it)",
+        "beam search over partial plans; width=16, top_k=0 (all), dedup=true, base=greedy-ratio|greedy-dv|greedy-time, policy=CHECKPOINT (network completions instead of base), polish=0 (local search on the best plan: changed plans replayed), kick=3 (most actions a ruin-and-recreate kick removes), near=0 (that search tries only the near debris cheapest to reach; 0: all), refuel_pairs=false (it also tries a refuel then a debris near the station as one change), greedy_width=0 (a second beam over greedy-ratio of this width, greedy_top_k=8, whose best plan is a second start of that search, each start with half of polish), alt_starts=0 (more starts: the first beam's best plans with other first actions, up to this many; polish split equally over all starts), relink=0 (replayed plans of polish kept for path relinking: the local search from the best crossing of the two best polished starts; needs two starts), lag=0 (hours: that search gives up a replay that reaches one of the plan's own actions this much later than the plan did, a heuristic cut; 0: never), lag_poorer=false (with lag, only the lagging replays with no more Δv left than the plan had there), seed=0 (mixed into the episode's seed for that search's kicks: another seed, another local search), reuse=true (a child following its parent's completion takes the rest of it)",
     ),
     (
         "policy-rollout",
@@ -494,6 +494,10 @@ impl Registry {
                 let alt_starts = p.count("alt_starts", d.alt_starts, 0)?;
                 let relink = p.count("relink", d.relink, 0)?;
                 let lag = p.real("lag", d.lag, 0.0, 1e6)?;
+                let lag_poorer = p.flag("lag_poorer", d.lag_poorer)?;
+                if lag_poorer && lag == 0.0 {
+                    return Err(p.err("lag_poorer", "needs lag above 0".to_string()));
+                }
                 if relink > polish {
                     return Err(p.err(
                         "relink",
@@ -504,6 +508,7 @@ impl Registry {
                     alt_starts,
                     relink,
                     lag,
+                    lag_poorer,
                     width,
                     top_k,
                     dedup,
@@ -698,6 +703,11 @@ mod tests {
             .to_string();
         assert!(
             e.contains("beam.relink") && e.contains("at most polish (100)"),
+            "{e}"
+        );
+        let e = labels(&["beam:lag_poorer=true"]).unwrap_err().to_string();
+        assert!(
+            e.contains("beam.lag_poorer") && e.contains("needs lag"),
             "{e}"
         );
         let e = labels(&["beam:lag=-1"]).unwrap_err().to_string();

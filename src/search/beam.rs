@@ -99,6 +99,9 @@ pub struct BeamConfig {
     /// See `polish`: a replay is given up at the first of the plan's own actions it reaches
     /// more than this many hours after the plan did ([`LocalConfig::lag`]; 0: never).
     pub lag: f64,
+    /// See `lag`: give up only the lagging replays that also have no more Δv left than the
+    /// plan had there ([`LocalConfig::lag_poorer`]).
+    pub lag_poorer: bool,
 }
 
 impl BeamConfig {
@@ -111,6 +114,7 @@ impl BeamConfig {
             near: self.near,
             refuel_pairs: self.refuel_pairs,
             lag: self.lag,
+            lag_poorer: self.lag_poorer,
         }
     }
 }
@@ -133,6 +137,7 @@ impl Default for BeamConfig {
             alt_starts: 0,
             relink: 0,
             lag: LocalConfig::default().lag,
+            lag_poorer: LocalConfig::default().lag_poorer,
         }
     }
 }

@@ -31,7 +31,10 @@
 //! one transfer to the next, and such a change is then missed. On held-out nominal fields a
 //! lag of 6 hours took about a quarter off the time of the all-round row's search at the same
 //! visits within noise, 3 hours missed too much, and on reduced-fuel missions even 20 hours
-//! lost visits (`configs/planners.toml`).
+//! lost visits (`configs/planners.toml`). With [`LocalConfig::lag_poorer`], only the lagging
+//! replays that also have no more Δv left than the plan had at that action are given up: on
+//! the same held-out fields that cut changed no plan (nominal and reduced fuel, 160 cases) and
+//! took about as much time off as the plain lag (median 0.75× the row's seconds).
 //!
 //! The descent takes changes that add reward first, anywhere in the plan (tried from the
 //! plan's end back to its start: a late change replays less and disturbs less), and a change that
@@ -79,6 +82,9 @@ pub struct LocalConfig {
     /// Give up a replay at the first of the plan's own actions it reaches more than this many
     /// hours after the plan did (module docs; 0: never).
     pub lag: f64,
+    /// With `lag`, give up only the lagging replays that also have no more Δv left than the
+    /// plan had at that action (module docs).
+    pub lag_poorer: bool,
 }
 
 impl Default for LocalConfig {
@@ -90,6 +96,7 @@ impl Default for LocalConfig {
             near: 0,
             refuel_pairs: false,
             lag: 0.0,
+            lag_poorer: false,
         }
     }
 }
@@ -252,6 +259,8 @@ struct Search<'a> {
     refuel: f64,
     /// [`LocalConfig::lag`] in seconds (+∞: never).
     lag_s: f64,
+    /// [`LocalConfig::lag_poorer`].
+    lag_poorer: bool,
 }
 
 impl<'a> Search<'a> {
@@ -284,9 +293,7 @@ impl<'a> Search<'a> {
                 Some(r) => {
                     reward += r;
                     // past the head, step i took the plan's own action rest + i - h
-                    if i >= h
-                        && self.scratch.t_s() > cur.states[rest + i - h + 1].t_s() + self.lag_s
-                    {
+                    if i >= h && self.lags(&cur.states[rest + i - h + 1]) {
                         self.stats.evals += 1;
                         self.stats.lagged += 1;
                         return None;
@@ -321,6 +328,14 @@ impl<'a> Search<'a> {
             reward,
             slack: self.scratch.slack(),
         })
+    }
+
+    /// Whether the scratch state, a replay's step onto one of the plan's own actions, lags
+    /// `plan`, the plan's state after that action ([`LocalConfig::lag`]).
+    #[inline]
+    fn lags(&self, plan: &Replay<'a>) -> bool {
+        self.scratch.t_s() > plan.t_s() + self.lag_s
+            && !(self.lag_poorer && self.scratch.dv_rem_km_s() > plan.dv_rem_km_s())
     }
 
     /// Whether the replay of `head` then `cur.plan[rest..]`, at the scratch state its first
@@ -659,6 +674,7 @@ pub(super) fn improve_memo(
         } else {
             f64::INFINITY
         },
+        lag_poorer: cfg.lag_poorer,
     };
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     search.descend(&mut cur);
@@ -744,6 +760,7 @@ mod tests {
             visit: env.config().reward_visit,
             refuel: env.config().reward_refuel,
             lag_s: f64::INFINITY,
+            lag_poorer: false,
         };
         (cur, search)
     }
@@ -809,11 +826,13 @@ mod tests {
     /// than the lag after it came in the plan: on greedy plans of each mission, for random
     /// insertions and replacements (a debris or a refuel), the largest such delay of the
     /// replay, stepped here with `Replay::step`, is found; a lag just above it gives the
-    /// unlagged replay's value, one just below it gives the replay up (and counts it).
+    /// unlagged replay's value, one just below it gives the replay up (and counts it). With
+    /// `lag_poorer`, the same for the largest delay among the steps with no more Δv left than
+    /// the plan had there.
     #[test]
     fn a_replay_is_given_up_exactly_when_it_lags_the_plan() {
         let mut rng = ChaCha8Rng::seed_from_u64(9);
-        let (mut cut, mut tried) = (0, 0);
+        let (mut cut, mut tried) = ([0; 2], [0; 2]);
         for sc in Scenario::ALL {
             for seed in 0..2 {
                 let env = AdrEnv::new(EnvConfig::for_scenario(sc), 400 + seed).unwrap();
@@ -829,10 +848,17 @@ mod tests {
                     if r.step(a).is_none() {
                         continue;
                     }
-                    let mut most = f64::NEG_INFINITY;
+                    // the largest delay, and the largest where the replay has no more Δv left
+                    // than the plan had there (`lag_poorer`)
+                    let mut most = [f64::NEG_INFINITY; 2];
                     for (k, &b) in cur.plan[rest..].iter().enumerate() {
                         if r.step(b).is_some() {
-                            most = most.max(r.t_s() - cur.states[rest + k + 1].t_s());
+                            let o = &cur.states[rest + k + 1];
+                            let late = r.t_s() - o.t_s();
+                            most[0] = most[0].max(late);
+                            if r.dv_rem_km_s() <= o.dv_rem_km_s() {
+                                most[1] = most[1].max(late);
+                            }
                         }
                     }
                     search.head.clear();
@@ -840,28 +866,35 @@ mod tests {
                     search.lag_s = f64::INFINITY;
                     let free = search.try_change(&cur, p, rest, f64::NEG_INFINITY);
                     let free = free.expect("a valid first action and no reward to reach");
-                    if most == f64::NEG_INFINITY {
-                        continue;
-                    }
-                    tried += 1;
-                    search.lag_s = most + 1.0;
-                    let above = search.try_change(&cur, p, rest, f64::NEG_INFINITY);
-                    let above = above.expect("never later than the lag");
-                    assert!(
-                        above.reward == free.reward && above.slack == free.slack,
-                        "{sc:?} {seed}: {above:?} against {free:?}"
-                    );
-                    if most > 1.0 {
-                        let lagged = search.stats.lagged;
-                        search.lag_s = most - 1.0;
-                        let below = search.try_change(&cur, p, rest, f64::NEG_INFINITY);
-                        assert!(below.is_none(), "{sc:?} {seed} p {p} a {a}: {most} s late");
-                        assert_eq!(search.stats.lagged, lagged + 1);
-                        cut += 1;
+                    for (poorer, most) in [false, true].into_iter().zip(most) {
+                        if most == f64::NEG_INFINITY {
+                            continue;
+                        }
+                        search.lag_poorer = poorer;
+                        tried[usize::from(poorer)] += 1;
+                        search.lag_s = most + 1.0;
+                        let above = search.try_change(&cur, p, rest, f64::NEG_INFINITY);
+                        let above = above.expect("never later than the lag");
+                        assert!(
+                            above.reward == free.reward && above.slack == free.slack,
+                            "{sc:?} {seed}: {above:?} against {free:?}"
+                        );
+                        if most > 1.0 {
+                            let lagged = search.stats.lagged;
+                            search.lag_s = most - 1.0;
+                            let below = search.try_change(&cur, p, rest, f64::NEG_INFINITY);
+                            assert!(below.is_none(), "{sc:?} {seed} p {p} a {a}: {most} s late");
+                            assert_eq!(search.stats.lagged, lagged + 1);
+                            cut[usize::from(poorer)] += 1;
+                        }
                     }
                 }
             }
         }
-        assert!(cut > tried / 4 && tried > 100, "{cut} of {tried}");
+        assert!(
+            cut[0] > tried[0] / 4 && tried[0] > 100,
+            "{cut:?} of {tried:?}"
+        );
+        assert!(cut[1] > 10 && tried[1] < tried[0], "{cut:?} of {tried:?}");
     }
 }

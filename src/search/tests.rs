@@ -791,13 +791,19 @@ fn local_search_returns_a_valid_plan_never_worse_than_its_start() {
                 "evals = 0 changes nothing"
             );
             // every unvisited debris, or only the 3 cheapest to reach, at each position; and
-            // replays given up 2 hours behind the plan
-            for (near, lag) in [(0, 0.0), (3, 0.0), (3, 2.0)] {
+            // replays given up 2 hours behind the plan (all, or those with less Δv left)
+            for (near, lag, lag_poorer) in [
+                (0, 0.0, false),
+                (3, 0.0, false),
+                (3, 2.0, false),
+                (3, 2.0, true),
+            ] {
                 let cfg = LocalConfig {
                     evals: 2000,
                     seed,
                     near,
                     lag,
+                    lag_poorer,
                     ..Default::default()
                 };
                 let (plan, stats) = improve(&env, start.clone(), &cfg);
