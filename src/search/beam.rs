@@ -392,7 +392,7 @@ impl Beam {
             if c == *a || c == *b {
                 continue;
             }
-            if best.as_ref().is_none_or(|(_, b)| v.better_than(*b)) {
+            if best.as_ref().is_none_or(|(_, kept)| v.better_than(*kept)) {
                 best = Some((c, v));
             }
         }

@@ -52,6 +52,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::env::{AdrEnv, Replay, TransferMemo};
+use crate::orbit::HOUR_S;
 use crate::search::Plan;
 
 /// A search's [`TransferMemo`] has `2^MEMO_BITS` slots (640 KiB). Timed on the polished
@@ -670,7 +671,7 @@ pub(super) fn improve_memo(
         visit: root.config().reward_visit,
         refuel: root.config().reward_refuel,
         lag_s: if cfg.lag > 0.0 {
-            cfg.lag * 3600.0
+            cfg.lag * HOUR_S
         } else {
             f64::INFINITY
         },
