@@ -23,10 +23,10 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Cmd {
-    /// Combine the outputs of `--shard` runs, or of whole runs of different scenarios, into one
-    /// table, CSV, JSON and plots.
+    /// Combine the outputs of `--shard` runs, or of whole runs of different scenarios or
+    /// planners, into one table, CSV, JSON and plots.
     Merge {
-        /// Output directories of the shards (or of runs split by scenario).
+        /// Output directories of the shards (or of runs split by scenario or planner).
         #[arg(required = true)]
         dirs: Vec<PathBuf>,
         /// Where to write the merged outputs.

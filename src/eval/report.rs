@@ -323,14 +323,17 @@ pub struct RunRecord {
 
 /// Check that the runs in `dirs` (each with its record) are the shards of one run: all records
 /// present and equal but for `shard`, every shard `0..N` given exactly once; or whole runs
-/// that split one run by scenario (`--scenarios time` and `--scenarios nominal,fuel`): equal
-/// but for their scenarios, which no two share. A single whole run (or an older output
-/// without a record) passes as it is. Returns the merged record (no `shard`; the scenarios in
-/// the order given), if any.
+/// that split one run by scenario (`--scenarios time` and `--scenarios nominal,fuel`), by
+/// planner (`--planners A` and `--planners B,C`), or both: equal but for their planners and
+/// scenarios, no planner on a scenario in two of them, and together every planner on every
+/// scenario. A single whole run (or an older output without a record) passes as it is.
+/// Returns the merged record (no `shard`; the planners and the scenarios in the order they
+/// first appear), if any.
 ///
 /// # Errors
 /// [`Error::Other`] naming the directories and the field that disagrees, a shard given twice,
-/// the shards missing, or a scenario in two whole runs.
+/// the shards missing, a planner on a scenario in two whole runs (naming both), or a planner
+/// on a scenario in none of them.
 pub fn check_shards(dirs: &[(PathBuf, Option<RunRecord>)]) -> Result<Option<RunRecord>> {
     let err = |m: String| Err(Error::Other(m));
     match dirs {
@@ -342,7 +345,7 @@ pub fn check_shards(dirs: &[(PathBuf, Option<RunRecord>)]) -> Result<Option<RunR
         .iter()
         .all(|(_, r)| r.as_ref().is_some_and(|r| r.shard.is_none()))
     {
-        return by_scenario(dirs);
+        return by_cells(dirs);
     }
     let mut recs = Vec::new();
     for (d, r) in dirs {
@@ -405,8 +408,8 @@ pub fn check_shards(dirs: &[(PathBuf, Option<RunRecord>)]) -> Result<Option<RunR
 
 /// The first field but `shard` where the records of two runs differ, as the error that names
 /// it and both directories: with `shards`, the records of two shards of one run (the
-/// scenarios compared too); else of two whole runs split by scenario (the scenarios not
-/// compared).
+/// planners and the scenarios compared too); else of two whole runs split by scenario or
+/// planner (those two not compared).
 fn disagreement(d0: &Path, r0: &RunRecord, d: &Path, r: &RunRecord, shards: bool) -> Result<()> {
     let differs = [
         ("version", r0.version.clone(), r.version.clone()),
@@ -426,7 +429,7 @@ fn disagreement(d0: &Path, r0: &RunRecord, d: &Path, r: &RunRecord, shards: bool
         ("fields", r0.fields.clone(), r.fields.clone()),
     ]
     .into_iter()
-    .filter(|(f, _, _)| shards || *f != "scenarios")
+    .filter(|(f, _, _)| shards || !matches!(*f, "scenarios" | "planners"))
     .find(|(_, a, b)| a != b);
     match differs {
         Some((f, a, b)) => Err(Error::Other(format!(
@@ -440,28 +443,55 @@ fn disagreement(d0: &Path, r0: &RunRecord, d: &Path, r: &RunRecord, shards: bool
 }
 
 /// [`check_shards`] for whole runs (every record present, none a shard): one run split by
-/// scenario.
-fn by_scenario(dirs: &[(PathBuf, Option<RunRecord>)]) -> Result<Option<RunRecord>> {
+/// scenario, by planner, or both. Each run covers its planners on its scenarios; the merged
+/// run has the planners and the scenarios in the order they first appear, and every planner on
+/// every scenario exactly once.
+fn by_cells(dirs: &[(PathBuf, Option<RunRecord>)]) -> Result<Option<RunRecord>> {
     let recs: Vec<(&PathBuf, &RunRecord)> = dirs
         .iter()
         .filter_map(|(d, r)| r.as_ref().map(|r| (d, r)))
         .collect();
     let (d0, r0) = recs[0];
     let mut merged = r0.clone();
-    let mut from: Vec<&PathBuf> = vec![d0; r0.scenarios.len()];
-    for &(d, r) in &recs[1..] {
+    merged.planners.clear();
+    merged.scenarios.clear();
+    // which run each (planner, scenario) came from
+    let mut from: Vec<(&str, &str, &PathBuf)> = Vec::new();
+    for &(d, r) in &recs {
         disagreement(d0, r0, d, r, false)?;
+        for p in &r.planners {
+            for s in &r.scenarios {
+                if let Some(&(_, _, prev)) = from.iter().find(|(fp, fs, _)| fp == p && fs == s) {
+                    return Err(Error::Other(format!(
+                        "{} and {} are whole runs that both have planner `{p}` on scenario {s}; \
+                         merge combines the shards of one run (--shard I/N) or whole runs of \
+                         different scenarios or planners",
+                        prev.display(),
+                        d.display()
+                    )));
+                }
+                from.push((p, s, d));
+            }
+        }
+        for p in &r.planners {
+            if !merged.planners.contains(p) {
+                merged.planners.push(p.clone());
+            }
+        }
         for s in &r.scenarios {
-            if let Some(i) = merged.scenarios.iter().position(|m| m == s) {
+            if !merged.scenarios.contains(s) {
+                merged.scenarios.push(s.clone());
+            }
+        }
+    }
+    for p in &merged.planners {
+        for s in &merged.scenarios {
+            if !from.iter().any(|(fp, fs, _)| fp == p && fs == s) {
                 return Err(Error::Other(format!(
-                    "{} and {} are whole runs that both have scenario {s}; merge combines the \
-                     shards of one run (--shard I/N) or whole runs of different scenarios",
-                    from[i].display(),
-                    d.display()
+                    "no run has planner `{p}` on scenario {s}: whole runs merge when together \
+                     they have every planner on every scenario"
                 )));
             }
-            merged.scenarios.push(s.clone());
-            from.push(d);
         }
     }
     Ok(Some(merged))
@@ -652,6 +682,79 @@ mod tests {
                 (d("f"), Some(rec(Some([0, 2]))))
             ])
             .contains("shard")
+        );
+    }
+
+    /// Whole runs of different planners on the same scenarios are one run split by planner:
+    /// merged, with the planners in the order given; so are runs split both ways when together
+    /// they have every planner on every scenario once. A planner on a scenario in two runs, or
+    /// in none, is an error that names it.
+    #[test]
+    fn whole_runs_of_different_planners_merge() {
+        let d = |s: &str| PathBuf::from(s);
+        let with = |pl: &[&str], sc: &[&str]| {
+            let mut r = rec(None);
+            r.planners = pl.iter().map(|s| s.to_string()).collect();
+            r.scenarios = sc.iter().map(|s| s.to_string()).collect();
+            r
+        };
+        let ok = check_shards(&[
+            (d("b"), Some(with(&["beam:width=4"], &["nominal", "fuel"]))),
+            (
+                d("g"),
+                Some(with(&["greedy-ratio", "mcts"], &["nominal", "fuel"])),
+            ),
+        ])
+        .unwrap()
+        .unwrap();
+        assert_eq!(ok.planners, ["beam:width=4", "greedy-ratio", "mcts"]);
+        assert_eq!(ok.scenarios, ["nominal", "fuel"]);
+        assert_eq!((ok.seed, ok.cases, ok.shard), (1000, 10, None));
+        // a grid: two planners on nominal, then both on time and fuel, then a third on all three
+        let grid = check_shards(&[
+            (d("n"), Some(with(&["greedy-ratio", "mcts"], &["nominal"]))),
+            (
+                d("tf"),
+                Some(with(&["greedy-ratio", "mcts"], &["time", "fuel"])),
+            ),
+            (
+                d("b"),
+                Some(with(&["beam:width=4"], &["nominal", "time", "fuel"])),
+            ),
+        ])
+        .unwrap()
+        .unwrap();
+        assert_eq!(grid.planners, ["greedy-ratio", "mcts", "beam:width=4"]);
+        assert_eq!(grid.scenarios, ["nominal", "time", "fuel"]);
+        let e = |v: &[(PathBuf, Option<RunRecord>)]| check_shards(v).unwrap_err().to_string();
+        let twice = e(&[
+            (d("g"), Some(with(&["greedy-ratio", "mcts"], &["nominal"]))),
+            (d("m"), Some(with(&["mcts"], &["nominal"]))),
+        ]);
+        assert!(
+            twice.contains("planner `mcts` on scenario nominal")
+                && twice.contains('g')
+                && twice.contains('m'),
+            "{twice}"
+        );
+        let missing = e(&[
+            (d("g"), Some(with(&["greedy-ratio"], &["nominal", "fuel"]))),
+            (d("b"), Some(with(&["beam:width=4"], &["nominal"]))),
+        ]);
+        assert!(
+            missing.contains("no run has planner `beam:width=4` on scenario fuel"),
+            "{missing}"
+        );
+        // the other fields must still agree
+        let mut other = with(&["mcts"], &["nominal"]);
+        other.version = "0.0.9".into();
+        let version = e(&[
+            (d("g"), Some(with(&["greedy-ratio"], &["nominal"]))),
+            (d("m"), Some(other)),
+        ]);
+        assert!(
+            version.contains("runs disagree on version") && version.contains("0.0.9"),
+            "{version}"
         );
     }
 }

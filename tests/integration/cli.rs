@@ -210,7 +210,31 @@ fn sharded_then_merged_equals_unsharded() {
     let o = merge(&["full", "only-fuel"], "refused-2");
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(
-        !o.status.success() && e.contains("both have scenario fuel"),
+        !o.status.success() && e.contains("both have planner `greedy-ratio` on scenario fuel"),
+        "{e}"
+    );
+    // whole runs of one planner each are that run split by planner: merged, the same table
+    for (p, s, out) in [
+        ("greedy-ratio", "time,fuel", "only-greedy"),
+        ("rollout", "time,fuel", "only-rollout"),
+        ("rollout", "time", "rollout-time"),
+    ] {
+        let o = eval_bin()
+            .args(["--planners", p, "--scenarios", s])
+            .args(["--cases", "5", "--no-plots", "--out"])
+            .arg(d.path().join(out))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let o = merge(&["only-greedy", "only-rollout"], "by-planner");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(strip("by-planner"), full);
+    // a planner on a scenario no run has is refused by name
+    let o = merge(&["only-greedy", "rollout-time"], "refused-3");
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && e.contains("no run has planner `rollout` on scenario fuel"),
         "{e}"
     );
 }
