@@ -333,6 +333,21 @@ impl<'a> Params<'a> {
         Ok(choices[i].1)
     }
 
+    /// Refuse the first of `keys` that is given while `used` is false: it would change nothing
+    /// but the label (and make a second row of the same planner); `unless` says what it needs.
+    fn unused(&self, keys: &[&str], used: bool, unless: &str) -> Result<()> {
+        if used {
+            return Ok(());
+        }
+        match keys
+            .iter()
+            .find(|k| self.spec.params.iter().any(|(g, _)| g == *k))
+        {
+            Some(k) => Err(self.err(k, format!("has no effect unless {unless}"))),
+            None => Ok(()),
+        }
+    }
+
     /// The label, after checking that every given parameter is known.
     fn finish(self) -> Result<String> {
         if let Some((k, _)) = self
@@ -495,6 +510,24 @@ impl Registry {
                 let relink = p.count("relink", d.relink, 0)?;
                 let lag = p.real("lag", d.lag, 0.0, 1e6)?;
                 let lag_poorer = p.flag("lag_poorer", d.lag_poorer)?;
+                p.unused(
+                    &[
+                        "kick",
+                        "near",
+                        "refuel_pairs",
+                        "seed",
+                        "alt_starts",
+                        "lag",
+                        "lag_poorer",
+                    ],
+                    polish > 0,
+                    "polish is above 0 (it sets the local search)",
+                )?;
+                p.unused(
+                    &["greedy_top_k"],
+                    greedy_width > 0,
+                    "greedy_width is above 0",
+                )?;
                 if lag_poorer && lag == 0.0 {
                     return Err(p.err("lag_poorer", "needs lag above 0".to_string()));
                 }
@@ -565,6 +598,16 @@ impl Registry {
                     seed: p.get("seed", d.seed, "a whole number")?,
                     net: net.clone(),
                 };
+                p.unused(
+                    &["considered", "gumbel_scale", "seed"],
+                    cfg.root == RootRule::Gumbel,
+                    "the root is gumbel",
+                )?;
+                p.unused(
+                    &["lambda"],
+                    net.is_some(),
+                    "a policy gives the network value it mixes with",
+                )?;
                 with_net(
                     FnFactory::new(p.finish()?, move || Box::new(Puct::new(cfg.clone()))),
                     net,
@@ -684,10 +727,16 @@ mod tests {
         assert_eq!(l, ["puct:backup=mean,root=gumbel", "gumbel"]);
         let l = labels(&["beam:polish=10", "seed=0", "beam:polish=10", "seed=3"]).unwrap();
         assert_eq!(l, ["beam:polish=10", "beam:polish=10,seed=3"]);
-        let l = labels(&["beam:alt_starts=0", "beam:alt_starts=1"]).unwrap();
-        assert_eq!(l, ["beam", "beam:alt_starts=1"]);
-        let l = labels(&["beam:lag=0", "beam:lag=6"]).unwrap();
-        assert_eq!(l, ["beam", "beam:lag=6"]);
+        let l = labels(&[
+            "beam:polish=10",
+            "alt_starts=0",
+            "beam:polish=10",
+            "alt_starts=1",
+        ])
+        .unwrap();
+        assert_eq!(l, ["beam:polish=10", "beam:polish=10,alt_starts=1"]);
+        let l = labels(&["beam:polish=10", "lag=0", "beam:polish=10", "lag=6"]).unwrap();
+        assert_eq!(l, ["beam:polish=10", "beam:polish=10,lag=6"]);
     }
 
     #[test]
@@ -705,10 +754,73 @@ mod tests {
             e.contains("beam.relink") && e.contains("at most polish (100)"),
             "{e}"
         );
-        let e = labels(&["beam:lag_poorer=true"]).unwrap_err().to_string();
+        let e = labels(&["beam:polish=10", "lag_poorer=true"])
+            .unwrap_err()
+            .to_string();
         assert!(
             e.contains("beam.lag_poorer") && e.contains("needs lag"),
             "{e}"
+        );
+        // a parameter that would change nothing but the label, given without what it needs
+        for (spec, key, needs) in [
+            (&["beam:near=3"][..], "beam.near", "polish is above 0"),
+            (&["beam:kick=2"][..], "beam.kick", "polish is above 0"),
+            (&["beam:seed=4"][..], "beam.seed", "polish is above 0"),
+            (&["beam:lag=6"][..], "beam.lag", "polish is above 0"),
+            (
+                &["beam:alt_starts=1"][..],
+                "beam.alt_starts",
+                "polish is above 0",
+            ),
+            (
+                &["beam:refuel_pairs=true"][..],
+                "beam.refuel_pairs",
+                "polish",
+            ),
+            (
+                &["beam:greedy_top_k=4"][..],
+                "beam.greedy_top_k",
+                "greedy_width",
+            ),
+            (
+                &["puct:considered=4"][..],
+                "puct.considered",
+                "root is gumbel",
+            ),
+            (
+                &["puct:gumbel_scale=0"][..],
+                "puct.gumbel_scale",
+                "root is gumbel",
+            ),
+            (&["puct:seed=3"][..], "puct.seed", "root is gumbel"),
+            (&["puct:lambda=0.5"][..], "puct.lambda", "a policy"),
+        ] {
+            let e = labels(spec).unwrap_err().to_string();
+            assert!(
+                e.contains(key) && e.contains("no effect") && e.contains(needs),
+                "{spec:?}: {e}"
+            );
+        }
+        // and with it, each is a parameter like any other
+        let l = labels(&[
+            "beam:polish=10",
+            "near=3",
+            "beam:greedy_width=4",
+            "greedy_top_k=4",
+            "gumbel:considered=4",
+            "seed=3",
+            "puct:root=gumbel",
+            "gumbel_scale=0",
+        ])
+        .unwrap();
+        assert_eq!(
+            l,
+            [
+                "beam:polish=10,near=3",
+                "beam:greedy_width=4,greedy_top_k=4",
+                "gumbel:considered=4,seed=3",
+                "puct:root=gumbel,gumbel_scale=0"
+            ]
         );
         let e = labels(&["beam:lag=-1"]).unwrap_err().to_string();
         assert!(e.contains("beam.lag") && e.contains("must lie in"), "{e}");
