@@ -23,7 +23,13 @@
 //! (callgrind, two held-out nominal fields, the same plans). The transfers costed are kept in
 //! a [`TransferMemo`]: a change tried again after a change accepted further on replays the
 //! same steps up to there, and about 60 % of the lookups are answered from it (the same
-//! search again, in about a quarter less time).
+//! search again, in about a quarter less time). A whole scan of the plan is recalled the same
+//! way: a scan is a function of the plan, the kind of change and the position it starts from,
+//! so a scan asked again (after a kick the descent often comes back to a plan it has scanned,
+//! most often the local optimum it was kicked from) adds the counts the first one did and
+//! applies its change without a replay. On held-out nominal cases that answered 14-33 % of
+//! the replayed plans counted (the same search to the plan and the count, in 0.7-0.9x the
+//! time; `Search::scan`).
 //!
 //! With [`LocalConfig::lag`], a replay is also given up at the first of the plan's own actions
 //! that it reaches more than `lag` hours later than the plan did (counted as replayed). That
@@ -47,6 +53,8 @@
 //! accepted even at less slack (a walk over the plateau); the best plan seen is the result. The
 //! budget counts replayed plans and the kicks draw from a seeded generator, so the result
 //! depends on the seed and the budget, never on the machine's speed.
+
+use std::collections::HashMap;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -117,8 +125,56 @@ pub struct LocalStats {
     /// Of the changed plans counted in `evals`, those given up for their lag
     /// ([`LocalConfig::lag`]).
     pub lagged: usize,
+    /// Of the changed plans counted in `evals`, those of scans recalled instead of run again
+    /// (a scan of a plan it had scanned before from the same place: the same changes, the same
+    /// outcome).
+    pub recalled: usize,
     /// Reward gained over the starting plan.
     pub gain: f64,
+}
+
+impl LocalStats {
+    /// What a scan added to the counts of its replays (`after` less `self`).
+    fn spent_until(&self, after: &LocalStats) -> Spent {
+        Spent {
+            evals: after.evals - self.evals,
+            accepted: after.accepted - self.accepted,
+            bounded: after.bounded - self.bounded,
+            lagged: after.lagged - self.lagged,
+        }
+    }
+
+    fn add(&mut self, s: &Spent) {
+        self.evals += s.evals;
+        self.accepted += s.accepted;
+        self.bounded += s.bounded;
+        self.lagged += s.lagged;
+        self.recalled += s.evals;
+    }
+}
+
+/// The counts one scan added ([`LocalStats`]).
+#[derive(Clone, Copy, Debug)]
+struct Spent {
+    evals: usize,
+    accepted: usize,
+    bounded: usize,
+    lagged: usize,
+}
+
+/// A scan as [`Search::scan`] ran it: the plan scanned, which changes and from where.
+#[derive(PartialEq, Eq, Hash)]
+struct ScanKey {
+    plan: Vec<usize>,
+    gain: bool,
+    first: usize,
+}
+
+/// What that scan did: its counts, and the change it applied (the position it returns and
+/// the plan after it), if any.
+struct ScanRecord {
+    spent: Spent,
+    found: Option<(usize, Vec<usize>)>,
 }
 
 /// What the local search compares plans by: reward, then end slack.
@@ -262,6 +318,8 @@ struct Search<'a> {
     lag_s: f64,
     /// [`LocalConfig::lag_poorer`].
     lag_poorer: bool,
+    /// The scans run so far and what they did ([`scan`](Self::scan)); `None`: every scan runs.
+    scans: Option<HashMap<ScanKey, ScanRecord>>,
 }
 
 impl<'a> Search<'a> {
@@ -554,15 +612,67 @@ impl<'a> Search<'a> {
     /// 28.85 / 16.00 / 20.62 at 400 000, in about the same time; scanning the slack changes
     /// from the end too was worse (28.98 / 16.10 / 20.73 at 400 000), and so was resuming the
     /// gain scan where it last succeeded (29.10 / 16.15 / 20.77).
+    ///
+    /// A scan is a function of the plan, the kind of change and the first position (the
+    /// replays, the bounds and the candidates all follow from the plan's states; the kicks'
+    /// generator is not used), so a scan that ran to its end within the budget is recorded,
+    /// and the same scan asked again is answered from the record: its counts added, its change
+    /// applied, no transfer costed. That is the same search to the plan and to every count but
+    /// [`LocalStats::recalled`] (tested), in less time: after a kick, the descent often comes
+    /// back to a plan it has scanned, most often the local optimum it was kicked from. A record
+    /// that the budget left could not cover is not used (the scan runs, and stops where the
+    /// budget does).
     fn scan(&mut self, cur: &mut Current<'a>, gain: bool, start: usize) -> Option<usize> {
         let len = cur.plan.len();
-        let mut p = if gain {
+        let first = if gain {
             len
         } else if start > len {
             0
         } else {
             start
         };
+        let Some(scans) = self.scans.as_mut() else {
+            return self.scan_from(cur, gain, first);
+        };
+        let key = ScanKey {
+            plan: cur.plan.clone(),
+            gain,
+            first,
+        };
+        if let Some(r) = scans.get(&key)
+            && self.stats.evals + r.spent.evals <= self.budget
+        {
+            self.stats.add(&r.spent);
+            let (p, plan) = r.found.as_ref()?;
+            let q = cur
+                .plan
+                .iter()
+                .zip(plan)
+                .take_while(|(a, b)| a == b)
+                .count();
+            cur.rebuild_from(q, &plan[q..], &mut self.memo);
+            return Some(*p);
+        }
+        let before = self.stats;
+        let found = self.scan_from(cur, gain, first);
+        // a scan the budget may have cut short is not recorded
+        if self.stats.evals < self.budget {
+            let record = ScanRecord {
+                spent: before.spent_until(&self.stats),
+                found: found.map(|p| (p, cur.plan.clone())),
+            };
+            self.scans
+                .as_mut()
+                .expect("recording scans")
+                .insert(key, record);
+        }
+        found
+    }
+
+    /// [`scan`](Self::scan) run, from position `first`.
+    fn scan_from(&mut self, cur: &mut Current<'a>, gain: bool, first: usize) -> Option<usize> {
+        let len = cur.plan.len();
+        let mut p = first;
         for _ in 0..=len {
             if self.stats.evals >= self.budget {
                 return None;
@@ -645,16 +755,17 @@ pub fn replayed(root: &AdrEnv, actions: &[usize]) -> (Vec<usize>, Value) {
 /// never worse than `plan`, and it is checked by replaying it through `root` itself: should
 /// that replay ever disagree, or leave the episode unfinished, `plan` is returned unchanged.
 pub fn improve(root: &AdrEnv, plan: Plan, cfg: &LocalConfig) -> (Plan, LocalStats) {
-    improve_memo(root, plan, cfg, MEMO_BITS)
+    improve_memo(root, plan, cfg, MEMO_BITS, true)
 }
 
-/// [`improve`] with a [`TransferMemo`] of `2^memo_bits` slots (0: none), which changes its
-/// speed and nothing else (tested).
+/// [`improve`] with a [`TransferMemo`] of `2^memo_bits` slots (0: none), and with its scans
+/// recalled ([`Search::scan`]) or not: both change its speed and nothing else (tested).
 pub(super) fn improve_memo(
     root: &AdrEnv,
     plan: Plan,
     cfg: &LocalConfig,
     memo_bits: u32,
+    recall: bool,
 ) -> (Plan, LocalStats) {
     let r0 = root.replay();
     let mut memo = TransferMemo::new(&r0, memo_bits);
@@ -676,6 +787,7 @@ pub(super) fn improve_memo(
             f64::INFINITY
         },
         lag_poorer: cfg.lag_poorer,
+        scans: recall.then(HashMap::new),
     };
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     search.descend(&mut cur);
@@ -762,6 +874,7 @@ mod tests {
             refuel: env.config().reward_refuel,
             lag_s: f64::INFINITY,
             lag_poorer: false,
+            scans: None,
         };
         (cur, search)
     }

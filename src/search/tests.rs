@@ -828,12 +828,15 @@ fn local_search_returns_a_valid_plan_never_worse_than_its_start() {
     assert!(lagged > 0, "a lag of 2 hours gave up no replay");
 }
 
-/// The transfer memo changes the local search's speed and nothing else: with no memo, with 2
-/// slots (mostly overwritten) and with the default 2^14, the same plan and the same counts,
-/// on full-size fields of each mission, with and without refuel pairs.
+/// The transfer memo and the recalled scans change the local search's speed and nothing else:
+/// with no memo, with 2 slots (mostly overwritten) and with the default 2^14, each with and
+/// without recalled scans, the same plan and the same counts (but the count of recalled
+/// replays), on full-size fields of each mission, with and without refuel pairs, and with a
+/// budget that runs out inside a scan; the recalled scans do answer some of the replays.
 #[test]
-fn local_search_is_the_same_with_any_transfer_memo() {
+fn local_search_is_the_same_with_any_transfer_memo_and_recalled_scans() {
     use crate::search::local::{LocalConfig, improve_memo};
+    let mut recalled = 0;
     for sc in SCENARIOS {
         for seed in 0..2 {
             let env = env_of(sc, 50, seed);
@@ -846,18 +849,30 @@ fn local_search_is_the_same_with_any_transfer_memo() {
                     refuel_pairs,
                     ..Default::default()
                 };
-                let plain = improve_memo(&env, start.clone(), &cfg, 0);
+                let plain = improve_memo(&env, start.clone(), &cfg, 0, false);
                 assert!(plain.1.evals > 0);
-                for bits in [1, 14] {
-                    assert_eq!(
-                        improve_memo(&env, start.clone(), &cfg, bits),
-                        plain,
-                        "{sc:?} seed {seed}, refuel pairs {refuel_pairs}, 2^{bits} slots"
-                    );
+                assert_eq!(plain.1.recalled, 0);
+                for bits in [0, 1, 14] {
+                    for recall in [false, true] {
+                        let (plan, mut stats) =
+                            improve_memo(&env, start.clone(), &cfg, bits, recall);
+                        if recall {
+                            assert!(stats.recalled <= stats.evals);
+                            recalled += stats.recalled;
+                        }
+                        stats.recalled = 0;
+                        assert_eq!(
+                            (plan, stats),
+                            plain,
+                            "{sc:?} seed {seed}, refuel pairs {refuel_pairs}, 2^{bits} slots, \
+                             recall {recall}"
+                        );
+                    }
                 }
             }
         }
     }
+    assert!(recalled > 0, "no scan was recalled");
 }
 
 #[test]
