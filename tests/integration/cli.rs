@@ -183,11 +183,17 @@ fn sharded_then_merged_equals_unsharded() {
             .collect::<Vec<_>>()
     );
     assert_eq!(merged, full);
-    // whole runs of one scenario each are that run split by scenario: merged, the same table;
-    // a scenario in two of them is refused by name
-    for (s, out) in [("time", "only-time"), ("fuel", "only-fuel")] {
+    // whole runs: the same run split by scenario (one scenario each) and by planner (one
+    // planner each), and one that covers only part of what another misses
+    for (p, s, out) in [
+        ("greedy-ratio,rollout", "time", "only-time"),
+        ("greedy-ratio,rollout", "fuel", "only-fuel"),
+        ("greedy-ratio", "time,fuel", "only-greedy"),
+        ("rollout", "time,fuel", "only-rollout"),
+        ("rollout", "time", "rollout-time"),
+    ] {
         let o = eval_bin()
-            .args(["--planners", "greedy-ratio,rollout", "--scenarios", s])
+            .args(["--planners", p, "--scenarios", s])
             .args(["--cases", "5", "--no-plots", "--out"])
             .arg(d.path().join(out))
             .output()
@@ -204,39 +210,30 @@ fn sharded_then_merged_equals_unsharded() {
             .output()
             .unwrap()
     };
-    let o = merge(&["only-time", "only-fuel"], "by-scenario");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(strip("by-scenario"), full);
-    let o = merge(&["full", "only-fuel"], "refused-2");
-    let e = String::from_utf8_lossy(&o.stderr);
-    assert!(
-        !o.status.success() && e.contains("both have planner `greedy-ratio` on scenario fuel"),
-        "{e}"
-    );
-    // whole runs of one planner each are that run split by planner: merged, the same table
-    for (p, s, out) in [
-        ("greedy-ratio", "time,fuel", "only-greedy"),
-        ("rollout", "time,fuel", "only-rollout"),
-        ("rollout", "time", "rollout-time"),
+    // split by scenario or by planner: merged, the same table
+    for (dirs, out) in [
+        (["only-time", "only-fuel"], "by-scenario"),
+        (["only-greedy", "only-rollout"], "by-planner"),
     ] {
-        let o = eval_bin()
-            .args(["--planners", p, "--scenarios", s])
-            .args(["--cases", "5", "--no-plots", "--out"])
-            .arg(d.path().join(out))
-            .output()
-            .unwrap();
+        let o = merge(&dirs, out);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert_eq!(strip(out), full, "{dirs:?}");
     }
-    let o = merge(&["only-greedy", "only-rollout"], "by-planner");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(strip("by-planner"), full);
-    // a planner on a scenario no run has is refused by name
-    let o = merge(&["only-greedy", "rollout-time"], "refused-3");
-    let e = String::from_utf8_lossy(&o.stderr);
-    assert!(
-        !o.status.success() && e.contains("no run has planner `rollout` on scenario fuel"),
-        "{e}"
-    );
+    // a planner on a scenario in two of them, or in none, is refused by name
+    for (dirs, want) in [
+        (
+            ["full", "only-fuel"],
+            "both have planner `greedy-ratio` on scenario fuel",
+        ),
+        (
+            ["only-greedy", "rollout-time"],
+            "no run has planner `rollout` on scenario fuel",
+        ),
+    ] {
+        let o = merge(&dirs, "refused-2");
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && e.contains(want), "{dirs:?}: {e}");
+    }
 }
 
 #[test]
