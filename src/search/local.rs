@@ -51,8 +51,9 @@
 //! kick removes 1 to `kick` consecutive actions of the last accepted plan at a random place, and
 //! the descent runs again from there. A kicked descent that ends with the best reward is
 //! accepted even at less slack (a walk over the plateau); the best plan seen is the result. The
-//! budget counts replayed plans and the kicks draw from a seeded generator, so the result
-//! depends on the seed and the budget, never on the machine's speed.
+//! budget counts replayed plans (recalled scans counted as the replays they stand for) and the
+//! kicks draw from a seeded generator, so the result depends on the seed and the budget, never
+//! on the machine's speed.
 
 use std::collections::HashMap;
 
