@@ -452,9 +452,6 @@ fn by_cells(dirs: &[(PathBuf, Option<RunRecord>)]) -> Result<Option<RunRecord>> 
         .filter_map(|(d, r)| r.as_ref().map(|r| (d, r)))
         .collect();
     let (d0, r0) = recs[0];
-    let mut merged = r0.clone();
-    merged.planners.clear();
-    merged.scenarios.clear();
     // which run each (planner, scenario) came from
     let mut from: Vec<(&str, &str, &PathBuf)> = Vec::new();
     for &(d, r) in &recs {
@@ -473,17 +470,10 @@ fn by_cells(dirs: &[(PathBuf, Option<RunRecord>)]) -> Result<Option<RunRecord>> 
                 from.push((p, s, d));
             }
         }
-        for p in &r.planners {
-            if !merged.planners.contains(p) {
-                merged.planners.push(p.clone());
-            }
-        }
-        for s in &r.scenarios {
-            if !merged.scenarios.contains(s) {
-                merged.scenarios.push(s.clone());
-            }
-        }
     }
+    let mut merged = r0.clone();
+    merged.planners = first_seen(from.iter().map(|c| c.0));
+    merged.scenarios = first_seen(from.iter().map(|c| c.1));
     for p in &merged.planners {
         for s in &merged.scenarios {
             if !from.iter().any(|(fp, fs, _)| fp == p && fs == s) {

@@ -632,15 +632,15 @@ impl<'a> Search<'a> {
         } else {
             start
         };
-        let Some(scans) = self.scans.as_mut() else {
+        if self.scans.is_none() {
             return self.scan_from(cur, gain, first);
-        };
+        }
         let key = ScanKey {
             plan: cur.plan.clone(),
             gain,
             first,
         };
-        if let Some(r) = scans.get(&key)
+        if let Some(r) = self.scans.as_ref().and_then(|s| s.get(&key))
             && self.stats.evals + r.spent.evals <= self.budget
         {
             self.stats.add(&r.spent);
@@ -657,15 +657,14 @@ impl<'a> Search<'a> {
         let before = self.stats;
         let found = self.scan_from(cur, gain, first);
         // a scan the budget may have cut short is not recorded
-        if self.stats.evals < self.budget {
+        if self.stats.evals < self.budget
+            && let Some(scans) = self.scans.as_mut()
+        {
             let record = ScanRecord {
                 spent: before.spent_until(&self.stats),
                 found: found.map(|p| (p, cur.plan.clone())),
             };
-            self.scans
-                .as_mut()
-                .expect("recording scans")
-                .insert(key, record);
+            scans.insert(key, record);
         }
         found
     }
