@@ -208,12 +208,14 @@ struct Current<'a> {
     /// `plan[p]` on through the debris that follow it, up to the next refuel or the end
     /// (`(0, 0)` when a refuel or the end comes next), for [`Search::tail_must_fail`].
     chain: Vec<(f64, f64)>,
-    /// `reach[p]`: the debris valid at `states[p]`, cheapest first by greedy-ratio's cost,
-    /// once a search with [`LocalConfig::near`] has asked (kept while `states[p]` is).
-    reach: Vec<Option<Vec<usize>>>,
-    /// The same from the station after a refuel at `states[p]` (empty where that refuel is
-    /// invalid), once asked ([`LocalConfig::refuel_pairs`]).
-    reach_refuel: Vec<Option<Vec<usize>>>,
+    /// `reach[p]`: the debris valid at `states[p]`, cheapest first by greedy-ratio's cost
+    /// ([`Reach`]), once a search with [`LocalConfig::near`] has asked (kept while `states[p]`
+    /// is).
+    reach: Vec<Option<Reach>>,
+    /// The same from the station after a refuel at `states[p]`, with the state after that
+    /// refuel (`None` inside where that refuel is invalid), once asked
+    /// ([`LocalConfig::refuel_pairs`]).
+    reach_refuel: Vec<Option<Option<(Replay<'a>, Reach)>>>,
 }
 
 impl<'a> Current<'a> {
@@ -280,24 +282,79 @@ impl<'a> Current<'a> {
     }
 }
 
-/// The debris valid at `from`, cheapest first by greedy-ratio's cost (ties: lower index).
-fn cheapest_first(from: &Replay<'_>, memo: &mut TransferMemo<'_>) -> Vec<usize> {
-    let mut c: Vec<(f64, usize)> = (0..from.n_debris())
-        .filter_map(|d| from.ratio_cost_memo(d, memo).map(|c| (c, d)))
-        .collect();
-    c.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    c.into_iter().map(|(_, d)| d).collect()
+/// The debris valid at a state `from`, cheapest first by greedy-ratio's cost (ties: the lower
+/// index), as far as a plan through `from` asks: only the debris that the plan leaves out are
+/// the insertion and replacement candidates, so those the plan visits after `from` are costed
+/// only once a later plan leaves them out. The order among the costed debris is the order of
+/// all of them, so the candidates are the same as from a full ranking (the transfers costed
+/// at such a state are about half as many).
+#[derive(Clone)]
+struct Reach {
+    /// (cost, debris) of the valid debris costed so far, cheapest first.
+    order: Vec<(f64, usize)>,
+    /// Debris not visited at `from` and not costed yet.
+    pending: Vec<usize>,
 }
 
-/// Append to `out` the first `near` debris of `order` that the plan ending at `end` leaves out.
-fn nearest_unvisited(order: &[usize], end: &Replay<'_>, near: usize, out: &mut Vec<usize>) {
-    out.extend(
-        order
-            .iter()
-            .copied()
-            .filter(|&d| !end.visited(d))
-            .take(near),
-    );
+impl Reach {
+    /// The order at `from` of the debris that the plan ending at `end` leaves out.
+    fn new(from: &Replay<'_>, end: &Replay<'_>, memo: &mut TransferMemo<'_>) -> Self {
+        let mut r = Reach {
+            order: Vec::new(),
+            pending: Vec::new(),
+        };
+        for d in 0..from.n_debris() {
+            if from.visited(d) {
+                continue;
+            }
+            if end.visited(d) {
+                r.pending.push(d);
+            } else if let Some(c) = from.ratio_cost_memo(d, memo) {
+                r.order.push((c, d));
+            }
+        }
+        r.order.sort_unstable_by(Self::cheaper);
+        r
+    }
+
+    fn cheaper(a: &(f64, usize), b: &(f64, usize)) -> std::cmp::Ordering {
+        a.0.total_cmp(&b.0).then(a.1.cmp(&b.1))
+    }
+
+    /// Append to `out` the first `near` debris, cheapest first from `from` (the state this
+    /// order was made at), that the plan ending at `end` leaves out; the pending debris it
+    /// leaves out are costed first.
+    fn nearest(
+        &mut self,
+        from: &Replay<'_>,
+        end: &Replay<'_>,
+        near: usize,
+        memo: &mut TransferMemo<'_>,
+        out: &mut Vec<usize>,
+    ) {
+        let mut i = 0;
+        while i < self.pending.len() {
+            let d = self.pending[i];
+            if end.visited(d) {
+                i += 1;
+                continue;
+            }
+            self.pending.swap_remove(i);
+            if let Some(c) = from.ratio_cost_memo(d, memo) {
+                let at = self
+                    .order
+                    .partition_point(|x| Self::cheaper(x, &(c, d)).is_lt());
+                self.order.insert(at, (c, d));
+            }
+        }
+        out.extend(
+            self.order
+                .iter()
+                .map(|&(_, d)| d)
+                .filter(|&d| !end.visited(d))
+                .take(near),
+        );
+    }
 }
 
 /// The search's working buffers and budget.
@@ -476,9 +533,9 @@ impl<'a> Search<'a> {
         if self.near == 0 {
             cands.extend((0..n).filter(|&d| !end.visited(d)));
         } else {
-            let memo = &mut self.memo;
-            let order = cur.reach[p].get_or_insert_with(|| cheapest_first(&cur.states[p], memo));
-            nearest_unvisited(order, end, self.near, &mut cands);
+            let (memo, from) = (&mut self.memo, &cur.states[p]);
+            let reach = cur.reach[p].get_or_insert_with(|| Reach::new(from, end, memo));
+            reach.nearest(from, end, self.near, memo, &mut cands);
         }
         let mut found = self.change_at(cur, p, gain, &cands, accept, &apply);
         if !found && gain && self.refuel_pairs && self.near > 0 {
@@ -499,18 +556,19 @@ impl<'a> Search<'a> {
     ) -> bool {
         let n = cur.states[0].n_debris();
         let (states, reach) = (&cur.states, &mut cur.reach_refuel);
-        let (scratch, memo) = (&mut self.scratch, &mut self.memo);
-        // empty when the refuel is not valid at `p`; computed once per kept state either way
-        let order = reach[p].get_or_insert_with(|| {
-            scratch.clone_from(&states[p]);
-            if scratch.step_memo(n, memo).is_some() {
-                cheapest_first(scratch, memo)
-            } else {
-                Vec::new()
-            }
+        let (end, memo) = (&states[states.len() - 1], &mut self.memo);
+        // `None` when the refuel is not valid at `p`; made once per kept state either way
+        let at_station = reach[p].get_or_insert_with(|| {
+            let mut s = states[p].clone();
+            s.step_memo(n, memo).map(|_| {
+                let r = Reach::new(&s, end, memo);
+                (s, r)
+            })
         });
         cands.clear();
-        nearest_unvisited(order, &states[states.len() - 1], self.near, cands);
+        if let Some((from, reach)) = at_station {
+            reach.nearest(from, end, self.near, memo, cands);
+        }
         for &d in cands.iter() {
             self.head.clear();
             self.head.extend([n, d]);
@@ -877,6 +935,71 @@ mod tests {
             scans: None,
         };
         (cur, search)
+    }
+
+    /// A [`Reach`] gives the candidates a full ranking gives: the first `near` debris valid at
+    /// its state, cheapest first by greedy-ratio's cost (ties: the lower index), that the
+    /// plan's end leaves out, for ends that visit more or fewer debris than the end it was made
+    /// with (its pending debris costed then), asked again and again in any order; on greedy
+    /// plans of each mission, at every position, and from the station after a refuel there.
+    #[test]
+    fn a_reach_names_the_cheapest_debris_a_full_ranking_names() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let (mut costed_later, mut asked) = (0, 0);
+        for sc in Scenario::ALL {
+            for seed in 0..3 {
+                let env = AdrEnv::new(EnvConfig::for_scenario(sc), 700 + seed).unwrap();
+                let n = env.n_debris();
+                let (cur, _) = greedy_setup(&env);
+                let r0 = env.replay();
+                let mut memo = TransferMemo::new(&r0, 10);
+                let len = cur.plan.len();
+                for p in 0..=len {
+                    let mut froms = vec![cur.states[p].clone()];
+                    let mut station = cur.states[p].clone();
+                    if station.step(n).is_some() {
+                        froms.push(station);
+                    }
+                    for from in &froms {
+                        let mut full: Vec<(f64, usize)> = (0..n)
+                            .filter_map(|d| from.ratio_cost(d).map(|c| (c, d)))
+                            .collect();
+                        full.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                        let mut reach = Reach::new(from, &cur.states[len], &mut memo);
+                        for _ in 0..6 {
+                            // an end whose plan drops some of the plan's debris after `p`
+                            // (they are then left out) and keeps or drops the rest
+                            let keep: Vec<usize> = cur.plan[p..]
+                                .iter()
+                                .copied()
+                                .filter(|_| rng.random_range(0..3) > 0)
+                                .collect();
+                            let mut end = cur.states[p].clone();
+                            for &a in &keep {
+                                end.step(a);
+                            }
+                            let near = rng.random_range(1..8);
+                            let mut got = Vec::new();
+                            let pending = reach.pending.len();
+                            reach.nearest(from, &end, near, &mut memo, &mut got);
+                            costed_later += pending - reach.pending.len();
+                            let want: Vec<usize> = full
+                                .iter()
+                                .map(|&(_, d)| d)
+                                .filter(|&d| !end.visited(d))
+                                .take(near)
+                                .collect();
+                            assert_eq!(got, want, "{sc:?} {seed} p {p} near {near}");
+                            asked += 1;
+                        }
+                    }
+                }
+            }
+        }
+        assert!(
+            asked > 500 && costed_later > 50,
+            "{asked} asked, {costed_later} costed later"
+        );
     }
 
     /// The bound a replay asks at every step, from the sums `Current` keeps for its plan, is
