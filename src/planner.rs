@@ -104,6 +104,15 @@ pub trait PolicyNet: Send {
         self.evaluate(obs, batch, logits, &mut values);
     }
 
+    /// The logits of [`logits`](Self::logits) for the actions `mask` allows (`batch ×
+    /// n_actions` entries, as the logits); the others may be anything (a network that scores
+    /// each action from its own part of the observation can skip them). For callers that read
+    /// only the allowed actions' logits (a masked argmax).
+    fn masked_logits(&mut self, obs: &[f32], mask: &[bool], batch: usize, logits: &mut Vec<f32>) {
+        let _ = mask;
+        self.logits(obs, batch, logits);
+    }
+
     /// The observation the network reads (the spec's unless it says otherwise).
     fn layout(&self) -> ObsLayout {
         ObsLayout::Spec

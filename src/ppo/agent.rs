@@ -48,8 +48,13 @@ impl Planner for PpoPlanner {
         if !env.action_masks().iter().any(|&m| m) {
             return None;
         }
-        let logits = self.logits(env);
-        Some(argmax_row(&logits, env.action_masks()))
+        // only the valid actions' logits are read
+        let layout = self.net.layout();
+        self.obs.resize(env.obs_size_as(layout), 0.0);
+        env.write_observation_as(layout, &mut self.obs);
+        let mask = env.action_masks();
+        self.net.masked_logits(&self.obs, mask, 1, &mut self.logits);
+        Some(argmax_row(&self.logits, mask))
     }
 }
 
@@ -128,6 +133,10 @@ impl PolicyNet for NetEval {
 
     fn logits(&mut self, obs: &[f32], batch: usize, logits: &mut Vec<f32>) {
         self.host.forward_logits(obs, batch, logits);
+    }
+
+    fn masked_logits(&mut self, obs: &[f32], mask: &[bool], batch: usize, logits: &mut Vec<f32>) {
+        self.host.forward_logits_masked(obs, mask, batch, logits);
     }
 
     fn layout(&self) -> ObsLayout {

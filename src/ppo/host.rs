@@ -346,6 +346,51 @@ impl HostNet {
         self.pass(obs, batch, logits, None);
     }
 
+    /// The logits of [`forward_logits`](Self::forward_logits) for the actions `mask` allows
+    /// (`batch × n_actions` entries, row-major like the logits); the others are −∞. The
+    /// object-wise network without attention scores each object from its own row, so it
+    /// evaluates the allowed rows alone: the same values for them to the bit (each row's
+    /// sums run in the same order however many rows a pass holds), in a fraction of the
+    /// work late in a mission. An observation with no allowed action gets every logit, as
+    /// [`forward_logits`](Self::forward_logits) gives them; the other networks (the MLP's
+    /// logits, and attention's, depend on every row) compute them all.
+    pub fn forward_logits_masked(
+        &mut self,
+        obs: &[f32],
+        mask: &[bool],
+        batch: usize,
+        logits: &mut Vec<f32>,
+    ) {
+        let Arch::Objectwise(m) = &self.arch else {
+            return self.forward_logits(obs, batch, logits);
+        };
+        if !m.attention.is_empty() || batch == 0 {
+            return self.forward_logits(obs, batch, logits);
+        }
+        let (os, na) = (obs.len() / batch, mask.len() / batch);
+        if (os - N_GLOBAL) / m.row_in.d_in != na {
+            return self.forward_logits(obs, batch, logits);
+        }
+        logits.clear();
+        for (x, allowed) in obs.chunks_exact(os).zip(mask.chunks_exact(na)) {
+            if !allowed.iter().any(|&v| v) {
+                let (l, _) = m.forward_one(x, false, &mut self.a, &mut self.b, &mut self.attn);
+                logits.extend_from_slice(l);
+                continue;
+            }
+            let at = logits.len();
+            logits.resize(at + na, f32::NEG_INFINITY);
+            let l = m.forward_rows(x, allowed, &mut self.a, &mut self.b, &mut self.c);
+            let out = &mut logits[at..];
+            for (v, i) in l
+                .iter()
+                .zip(allowed.iter().enumerate().filter(|(_, a)| **a))
+            {
+                out[i.0] = *v;
+            }
+        }
+    }
+
     fn pass(
         &mut self,
         obs: &[f32],
@@ -459,6 +504,51 @@ impl HostObjectwise {
         (&e[..k], v)
     }
 
+    /// The logits of the rows `rows` allows of one observation `x` (in their order, in `e`'s
+    /// scratch), as [`forward_one`](Self::forward_one) computes them; without attention
+    /// (whose rows mix).
+    fn forward_rows<'s>(
+        &self,
+        x: &[f32],
+        rows: &[bool],
+        e: &'s mut Vec<f32>,
+        t: &mut Vec<f32>,
+        xs: &mut Vec<f32>,
+    ) -> &'s [f32] {
+        debug_assert!(self.attention.is_empty());
+        let d = self.row_in.d_in;
+        let k = (x.len() - N_GLOBAL) / d;
+        let global = &x[..N_GLOBAL];
+        xs.clear();
+        for (r, _) in x[N_GLOBAL..].chunks_exact(d).zip(rows).filter(|(_, a)| **a) {
+            xs.extend_from_slice(r);
+        }
+        let h1 = self.station.len();
+        self.row_in.forward(xs, e); // [rows kept, H1]
+        self.glob_in.forward(global, t); // [H1]
+        let station_kept = rows.get(k - 1) == Some(&true);
+        let kept = e.len() / h1;
+        for (i, r) in e.chunks_exact_mut(h1).enumerate() {
+            for (a, &g) in r.iter_mut().zip(t.iter()) {
+                *a += g;
+            }
+            if station_kept && i + 1 == kept {
+                for (a, &s) in r.iter_mut().zip(&self.station) {
+                    *a += s;
+                }
+            }
+        }
+        self.act.apply(e);
+        for l in &self.trunk {
+            l.forward(e, t);
+            self.act.apply(t);
+            std::mem::swap(e, t);
+        }
+        self.pi_head.forward(e, t); // [rows kept, 1]
+        std::mem::swap(e, t);
+        &e[..kept]
+    }
+
     /// The value head over the final embeddings `e` (`[k, h]`).
     fn value_of(&self, e: &[f32], k: usize, global: &[f32], t: &mut Vec<f32>) -> f32 {
         let h = self.pi_head.d_in;
@@ -541,6 +631,31 @@ mod tests {
         let mut lo = Vec::new();
         host.forward_logits(&obs, batch, &mut lo);
         assert_eq!(lo, hl);
+        // and the masked pass gives the allowed ones to the bit: random masks, then one
+        // observation allowing nothing (all its logits) and one allowing everything
+        let na = hl.len() / batch;
+        let mut rng = ChaCha8Rng::seed_from_u64(na as u64);
+        let mut mask: Vec<bool> = (0..batch * na)
+            .map(|_| rng.random_range(0..3) == 0)
+            .collect();
+        mask[..na].fill(false);
+        mask[na..2 * na].fill(true);
+        let mut ml = Vec::new();
+        host.forward_logits_masked(&obs, &mask, batch, &mut ml);
+        assert_eq!(ml.len(), hl.len());
+        let rowwise = matches!(&host.arch, Arch::Objectwise(o) if o.attention.is_empty());
+        for (r, (got, want)) in ml.chunks_exact(na).zip(hl.chunks_exact(na)).enumerate() {
+            let allowed = &mask[r * na..(r + 1) * na];
+            let none = !allowed.iter().any(|&v| v);
+            assert!(none || r != 0);
+            for (a, ((g, w), &ok)) in got.iter().zip(want).zip(allowed).enumerate() {
+                if ok || none || !rowwise {
+                    assert_eq!(g.to_bits(), w.to_bits(), "observation {r}, action {a}");
+                } else {
+                    assert_eq!(*g, f32::NEG_INFINITY, "observation {r}, action {a}");
+                }
+            }
+        }
         // a batch gives what its rows give alone
         let os = obs.len() / batch;
         let (mut l1, mut v1) = (Vec::new(), Vec::new());

@@ -62,6 +62,8 @@ impl BaseSpec {
 pub struct NetBatch {
     net: Box<dyn PolicyNet>,
     obs: Vec<f32>,
+    /// The masks of the last batch, row-major (passes without values).
+    masks: Vec<bool>,
     /// Logits of the last batch, row-major.
     pub logits: Vec<f32>,
     /// Values of the last batch.
@@ -76,6 +78,7 @@ impl NetBatch {
         NetBatch {
             net,
             obs: Vec::new(),
+            masks: Vec::new(),
             logits: Vec::new(),
             values: Vec::new(),
             passes: 0,
@@ -87,7 +90,9 @@ impl NetBatch {
         self.pass(envs, true);
     }
 
-    /// [`evaluate`](Self::evaluate) without the values (`values` is left empty).
+    /// [`evaluate`](Self::evaluate) without the values (`values` is left empty), and only for
+    /// the actions each env's mask allows: the other logits may be anything
+    /// ([`PolicyNet::masked_logits`]), for callers that read the allowed ones alone.
     pub fn evaluate_logits<'a>(&mut self, envs: impl ExactSizeIterator<Item = &'a AdrEnv>) {
         self.pass(envs, false);
     }
@@ -101,19 +106,24 @@ impl NetBatch {
         }
         let layout = self.net.layout();
         let mut os = 0;
+        self.masks.clear();
         for (r, e) in envs.enumerate() {
             if r == 0 {
                 os = e.obs_size_as(layout);
                 self.obs.resize(b * os, 0.0);
             }
             e.write_observation_as(layout, &mut self.obs[r * os..(r + 1) * os]);
+            if !with_values {
+                self.masks.extend_from_slice(e.action_masks());
+            }
         }
         let obs = &self.obs[..b * os];
         if with_values {
             self.net
                 .evaluate(obs, b, &mut self.logits, &mut self.values);
         } else {
-            self.net.logits(obs, b, &mut self.logits);
+            self.net
+                .masked_logits(obs, &self.masks, b, &mut self.logits);
         }
         self.passes += 1;
     }
