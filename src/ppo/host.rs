@@ -368,7 +368,8 @@ impl HostNet {
             return self.forward_logits(obs, batch, logits);
         }
         let (os, na) = (obs.len() / batch, mask.len() / batch);
-        if (os - N_GLOBAL) / m.row_in.d_in != na {
+        // a mask that does not match the observations' rows: the full pass
+        if mask.len() != batch * na || os.saturating_sub(N_GLOBAL) / m.row_in.d_in != na {
             return self.forward_logits(obs, batch, logits);
         }
         logits.clear();
