@@ -473,28 +473,11 @@ impl HostObjectwise {
     ) -> (&'s [f32], f32) {
         let k = (x.len() - N_GLOBAL) / self.row_in.d_in; // the row width
         let global = &x[..N_GLOBAL];
-        let h1 = self.station.len();
-        self.row_in.forward(&x[N_GLOBAL..], e); // [K, H1]
-        self.glob_in.forward(global, t); // [H1]
-        for (i, r) in e.chunks_exact_mut(h1).enumerate() {
-            for (a, &g) in r.iter_mut().zip(t.iter()) {
-                *a += g;
-            }
-            if i + 1 == k {
-                for (a, &s) in r.iter_mut().zip(&self.station) {
-                    *a += s;
-                }
-            }
-        }
-        self.act.apply(e);
+        self.embed(&x[N_GLOBAL..], global, Some(k - 1), e, t); // [K, H1]
         for a in &self.attention {
             a.add_to(e, k, attn);
         }
-        for l in &self.trunk {
-            l.forward(e, t);
-            self.act.apply(t);
-            std::mem::swap(e, t);
-        }
+        self.through_trunk(e, t);
         let v = if with_value {
             self.value_of(e, k, global, t)
         } else {
@@ -524,30 +507,50 @@ impl HostObjectwise {
         for (r, _) in x[N_GLOBAL..].chunks_exact(d).zip(rows).filter(|(_, a)| **a) {
             xs.extend_from_slice(r);
         }
+        let kept = xs.len() / d;
+        // the station's row is the last row, and the last one kept if it is kept
+        let station = (rows.get(k - 1) == Some(&true)).then(|| kept - 1);
+        self.embed(xs, global, station, e, t); // [rows kept, H1]
+        self.through_trunk(e, t);
+        self.pi_head.forward(e, t); // [rows kept, 1]
+        std::mem::swap(e, t);
+        &e[..kept]
+    }
+
+    /// The first layer over the object rows `rows` (`[rows, d_in]`) into `e` (`[rows, H1]`):
+    /// each row's embedding plus the global features' and, on row `station`, the station's,
+    /// activated.
+    fn embed(
+        &self,
+        rows: &[f32],
+        global: &[f32],
+        station: Option<usize>,
+        e: &mut Vec<f32>,
+        t: &mut Vec<f32>,
+    ) {
         let h1 = self.station.len();
-        self.row_in.forward(xs, e); // [rows kept, H1]
+        self.row_in.forward(rows, e);
         self.glob_in.forward(global, t); // [H1]
-        let station_kept = rows.get(k - 1) == Some(&true);
-        let kept = e.len() / h1;
         for (i, r) in e.chunks_exact_mut(h1).enumerate() {
             for (a, &g) in r.iter_mut().zip(t.iter()) {
                 *a += g;
             }
-            if station_kept && i + 1 == kept {
+            if station == Some(i) {
                 for (a, &s) in r.iter_mut().zip(&self.station) {
                     *a += s;
                 }
             }
         }
         self.act.apply(e);
+    }
+
+    /// The trunk's layers over the embeddings in `e` (row by row; `t` is scratch).
+    fn through_trunk(&self, e: &mut Vec<f32>, t: &mut Vec<f32>) {
         for l in &self.trunk {
             l.forward(e, t);
             self.act.apply(t);
             std::mem::swap(e, t);
         }
-        self.pi_head.forward(e, t); // [rows kept, 1]
-        std::mem::swap(e, t);
-        &e[..kept]
     }
 
     /// The value head over the final embeddings `e` (`[k, h]`).
