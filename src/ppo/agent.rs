@@ -35,11 +35,16 @@ impl PpoPlanner {
 
     /// The network's logits for `env`'s observation.
     pub fn logits(&mut self, env: &AdrEnv) -> Vec<f32> {
+        self.observe(env);
+        self.net.logits(&self.obs, 1, &mut self.logits);
+        self.logits.clone()
+    }
+
+    /// Write `env`'s observation, in the network's layout, to `self.obs`.
+    fn observe(&mut self, env: &AdrEnv) {
         let layout = self.net.layout();
         self.obs.resize(env.obs_size_as(layout), 0.0);
         env.write_observation_as(layout, &mut self.obs);
-        self.net.logits(&self.obs, 1, &mut self.logits);
-        self.logits.clone()
     }
 }
 
@@ -49,9 +54,7 @@ impl Planner for PpoPlanner {
             return None;
         }
         // only the valid actions' logits are read
-        let layout = self.net.layout();
-        self.obs.resize(env.obs_size_as(layout), 0.0);
-        env.write_observation_as(layout, &mut self.obs);
+        self.observe(env);
         let mask = env.action_masks();
         self.net.masked_logits(&self.obs, mask, 1, &mut self.logits);
         Some(argmax_row(&self.logits, mask))

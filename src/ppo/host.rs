@@ -16,6 +16,7 @@
 use burn::nn::Linear;
 
 use crate::env::ObsLayout;
+use crate::planner::valid_actions;
 use crate::ppo::act::tanh_f32;
 use crate::ppo::model::{
     ActorCritic, Mlp, N_GLOBAL, ObjectwiseActorCritic, sort_rows_host, unsort_logits_host,
@@ -383,11 +384,8 @@ impl HostNet {
             logits.resize(at + na, f32::NEG_INFINITY);
             let l = m.forward_rows(x, allowed, &mut self.a, &mut self.b, &mut self.c);
             let out = &mut logits[at..];
-            for (v, i) in l
-                .iter()
-                .zip(allowed.iter().enumerate().filter(|(_, a)| **a))
-            {
-                out[i.0] = *v;
+            for (&v, a) in l.iter().zip(valid_actions(allowed)) {
+                out[a] = v;
             }
         }
     }

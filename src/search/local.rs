@@ -332,21 +332,17 @@ impl Reach {
         memo: &mut TransferMemo<'_>,
         out: &mut Vec<usize>,
     ) {
-        let mut i = 0;
-        while i < self.pending.len() {
-            let d = self.pending[i];
+        let order = &mut self.order;
+        self.pending.retain(|&d| {
             if end.visited(d) {
-                i += 1;
-                continue;
+                return true;
             }
-            self.pending.swap_remove(i);
             if let Some(c) = from.ratio_cost_memo(d, memo) {
-                let at = self
-                    .order
-                    .partition_point(|x| Self::cheaper(x, &(c, d)).is_lt());
-                self.order.insert(at, (c, d));
+                let at = order.partition_point(|x| Self::cheaper(x, &(c, d)).is_lt());
+                order.insert(at, (c, d));
             }
-        }
+            false
+        });
         out.extend(
             self.order
                 .iter()
