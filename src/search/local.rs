@@ -30,6 +30,9 @@
 //! applies its change without a replay. On held-out nominal cases that answered 14-33 % of
 //! the replayed plans counted (the same search to the plan and the count, in 0.7-0.9x the
 //! time; `Search::scan`).
+//! A change whose replay was rejected is answered from a record of that rejection while the
+//! plan's actions it depended on are the same (`Tried`): the same search, in about 0.96x the
+//! instructions (four held-out nominal fields).
 //!
 //! With [`LocalConfig::lag`], a replay is also given up at the first of the plan's own actions
 //! that it reaches more than `lag` hours later than the plan did (counted as replayed). That
@@ -130,6 +133,9 @@ pub struct LocalStats {
     /// (a scan of a plan it had scanned before from the same place: the same changes, the same
     /// outcome).
     pub recalled: usize,
+    /// Of the changed plans counted in `evals`, those rejected from the record of the same
+    /// change's earlier rejection instead of replayed ([`Tried`]).
+    pub repeated: usize,
     /// Reward gained over the starting plan.
     pub gain: f64,
 }
@@ -216,6 +222,83 @@ struct Current<'a> {
     /// refuel (`None` inside where that refuel is invalid), once asked
     /// ([`LocalConfig::refuel_pairs`]).
     reach_refuel: Vec<Option<Option<(Replay<'a>, Reach)>>>,
+    /// `chain_end[p]`: where the pairs summed in `chain[p]` end, the first index after `p`
+    /// that holds a refuel, or the plan's length.
+    chain_end: Vec<usize>,
+    /// `tried[p]`: the changes at `p` whose replays were rejected ([`Tried`]), each kept while
+    /// the plan's actions its rejection depended on are.
+    tried: Vec<Vec<Tried>>,
+}
+
+/// A change at a position whose replay was rejected, and what that rejection depended on.
+///
+/// A replay is a function of the state at the change's position, the change's head and the
+/// plan's actions it steps; its rejection at a step also reads the plan's pairs that
+/// [`Search::tail_must_fail`] sums from there, and the reward needed against the reward
+/// the replay could still reach. The record keeps the first `upto` actions of the plan that
+/// the first two depend on (the state at the position is a function of the actions before
+/// it), and the count of debris the replay had dropped by then. While those actions are the
+/// same, the same change asked again replays the same steps to the same point (or is
+/// rejected sooner), where the same test decides it against the reward needed now: when that
+/// test still rejects it, nothing is replayed. That is the same search to the plan and every
+/// count but [`LocalStats::bounded`] (a rejection that comes sooner, when less reward can
+/// be spared, can be a drop where the record's was the bound) and
+/// [`LocalStats::repeated`] (tested).
+///
+/// Why it pays: after a change is accepted, or a kick rebuilds the plan from some position,
+/// the scans try again the changes before it, and most of their replays were rejected at a
+/// dropped debris a few steps on, before they reached what changed. The transfer memo
+/// answers most of such a replay's steps already, so the time saved is less than the steps
+/// (the first nominal field of seed 7000, the 1 600 000-plan row: 42 % of the replayed
+/// steps, 4 % of the instructions).
+#[derive(Clone)]
+struct Tried {
+    /// The head's actions (the first `head_len`).
+    head: [u16; TRIED_HEAD],
+    head_len: u8,
+    /// The first of the plan's actions after the head.
+    rest: u32,
+    /// How many of the plan's first actions the rejection depended on.
+    upto: u32,
+    /// Debris dropped before the rejecting test (with the drop that failed it, for a drop).
+    drops: u8,
+    /// Rejected by the bound after a valid step (else at a dropped debris).
+    bound: bool,
+}
+
+/// The longest head a change makes (a move of [`RELOCATE_SPAN`] places and the action moved).
+const TRIED_HEAD: usize = RELOCATE_SPAN + 1;
+
+impl Tried {
+    /// `head` as a record's key; `None` when it is longer than [`TRIED_HEAD`] or holds an
+    /// action above `u16` (not recorded).
+    fn key(head: &[usize]) -> Option<[u16; TRIED_HEAD]> {
+        if head.len() > TRIED_HEAD {
+            return None;
+        }
+        let mut k = [0u16; TRIED_HEAD];
+        for (x, &a) in k.iter_mut().zip(head) {
+            *x = u16::try_from(a).ok()?;
+        }
+        Some(k)
+    }
+
+    fn is(&self, head: &[u16; TRIED_HEAD], len: usize, rest: usize) -> bool {
+        self.rest as usize == rest && usize::from(self.head_len) == len && self.head == *head
+    }
+
+    /// Whether a replay reaching the record's test with `reach` (the most reward it could end
+    /// with before any drop) rejects the change at `need`: the replay's own arithmetic.
+    fn rejects(&self, mut reach: f64, visit: f64, need: f64) -> bool {
+        for _ in 0..self.drops {
+            reach -= visit;
+        }
+        if self.bound {
+            reach - visit < need
+        } else {
+            reach < need
+        }
+    }
 }
 
 impl<'a> Current<'a> {
@@ -229,6 +312,8 @@ impl<'a> Current<'a> {
             chain: Vec::new(),
             reach: vec![None],
             reach_refuel: vec![None],
+            chain_end: Vec::new(),
+            tried: vec![Vec::new()],
         };
         c.extend(actions, memo);
         c
@@ -243,6 +328,7 @@ impl<'a> Current<'a> {
                 self.states.push(s);
                 self.reach.push(None);
                 self.reach_refuel.push(None);
+                self.tried.push(Vec::new());
             }
         }
         let (root, len) = (&self.states[0], self.plan.len());
@@ -251,8 +337,14 @@ impl<'a> Current<'a> {
         self.debris_after.resize(len + 1, 0);
         self.chain.clear();
         self.chain.resize(len + 1, (0.0, 0.0));
+        self.chain_end.clear();
+        self.chain_end.resize(len + 1, len);
         for q in (0..len).rev() {
             self.debris_after[q] = self.debris_after[q + 1] + usize::from(self.plan[q] < n);
+            self.chain_end[q] = match self.plan.get(q + 1) {
+                Some(&b) if b < n => self.chain_end[q + 1],
+                _ => q + 1,
+            };
             match self.plan.get(q + 1) {
                 Some(&b) if b < n => {
                     let (ldv, ldt) = root.least(self.plan[q], b);
@@ -271,7 +363,30 @@ impl<'a> Current<'a> {
         self.gained.truncate(p + 1);
         self.reach.truncate(p + 1);
         self.reach_refuel.truncate(p + 1);
+        self.tried.truncate(p + 1);
+        for t in &mut self.tried {
+            t.retain(|e| e.upto as usize <= p);
+        }
         self.extend(actions, memo);
+    }
+
+    /// The plan's first `p` actions and their states, with what is kept of them (the start of
+    /// a kicked plan, which [`extend`](Self::extend) then continues).
+    fn prefix(&self, p: usize) -> Self {
+        Current {
+            plan: self.plan[..p].to_vec(),
+            states: self.states[..=p].to_vec(),
+            gained: self.gained[..=p].to_vec(),
+            debris_after: Vec::new(),
+            chain: Vec::new(),
+            reach: self.reach[..=p].to_vec(),
+            reach_refuel: self.reach_refuel[..=p].to_vec(),
+            chain_end: Vec::new(),
+            tried: self.tried[..=p]
+                .iter()
+                .map(|t| t.iter().filter(|e| e.upto as usize <= p).cloned().collect())
+                .collect(),
+        }
     }
 
     fn value(&self) -> Value {
@@ -299,11 +414,12 @@ struct Reach {
 impl Reach {
     /// The order at `from` of the debris that the plan ending at `end` leaves out.
     fn new(from: &Replay<'_>, end: &Replay<'_>, memo: &mut TransferMemo<'_>) -> Self {
+        let n = from.n_debris();
         let mut r = Reach {
-            order: Vec::new(),
-            pending: Vec::new(),
+            order: Vec::with_capacity(n),
+            pending: Vec::with_capacity(n),
         };
-        for d in 0..from.n_debris() {
+        for d in 0..n {
             if from.visited(d) {
                 continue;
             }
@@ -374,6 +490,8 @@ struct Search<'a> {
     lag_poorer: bool,
     /// The scans run so far and what they did ([`scan`](Self::scan)); `None`: every scan runs.
     scans: Option<HashMap<ScanKey, ScanRecord>>,
+    /// Whether rejections are recorded and answered from the record ([`Tried`]).
+    tried: bool,
 }
 
 impl<'a> Search<'a> {
@@ -381,8 +499,16 @@ impl<'a> Search<'a> {
     /// `None` when `head`'s first action is invalid at `p` (the change would be a no-op), when
     /// the replay can no longer reach `need` reward (each dropped debris lowers what it can
     /// reach; the rest of the replay is skipped), when it falls more than the lag behind the
-    /// plan ([`LocalConfig::lag`]), or when the budget is spent.
-    fn try_change(&mut self, cur: &Current<'a>, p: usize, rest: usize, need: f64) -> Option<Value> {
+    /// plan ([`LocalConfig::lag`]), or when the budget is spent. A rejection is recorded in
+    /// `cur.tried`, and a change rejected before is answered from there when it can be
+    /// ([`Tried`]).
+    fn try_change(
+        &mut self,
+        cur: &mut Current<'a>,
+        p: usize,
+        rest: usize,
+        need: f64,
+    ) -> Option<Value> {
         if self.stats.evals >= self.budget {
             return None;
         }
@@ -400,8 +526,42 @@ impl<'a> Search<'a> {
             f64::INFINITY
         };
         let h = self.head.len();
-        let seq = || self.head.iter().chain(&cur.plan[rest..]).copied();
-        for (i, a) in seq().enumerate() {
+        // without the bound on the reward there is nothing to reject by
+        let key = (self.tried && reach < f64::INFINITY)
+            .then(|| Tried::key(&self.head))
+            .flatten();
+        if let Some(k) = &key
+            && let Some(e) = cur.tried[p].iter().find(|e| e.is(k, h, rest))
+            && e.rejects(reach, visit, need)
+        {
+            self.stats.evals += 1;
+            self.stats.repeated += 1;
+            self.stats.bounded += usize::from(e.bound);
+            return None;
+        }
+        let record = |cur: &mut Current<'a>, upto: usize, drops: u8, bound: bool| {
+            let Some(head) = key else { return };
+            let e = Tried {
+                head,
+                head_len: h as u8,
+                rest: rest as u32,
+                upto: upto as u32,
+                drops,
+                bound,
+            };
+            let t = &mut cur.tried[p];
+            match t.iter_mut().find(|x| x.is(&head, h, rest)) {
+                Some(x) => *x = e,
+                None => t.push(e),
+            }
+        };
+        let mut drops = 0u8;
+        for i in 0..h + (cur.plan.len() - rest) {
+            let a = if i < h {
+                self.head[i]
+            } else {
+                cur.plan[rest + i - h]
+            };
             match self.scratch.step_memo(a, &mut self.memo) {
                 Some(r) => {
                     reward += r;
@@ -422,14 +582,27 @@ impl<'a> Search<'a> {
                     {
                         self.stats.evals += 1;
                         self.stats.bounded += 1;
+                        // the bound read the plan's pairs from its action j on to the end of
+                        // that chain (past the head: the action just stepped; in it: the
+                        // first after the head), or only that action j is no debris
+                        let j = if i >= h { rest + i - h } else { rest };
+                        let upto = match cur.plan.get(j) {
+                            Some(&b) if i >= h || b < n => cur.chain_end[j] + 1,
+                            _ => j + 1,
+                        };
+                        record(cur, upto, drops, true);
                         return None;
                     }
                 }
                 None if i == 0 => return None,
                 None if a < n => {
                     reach -= visit;
+                    drops = drops.saturating_add(1);
                     if reach < need {
                         self.stats.evals += 1;
+                        // the steps so far: the head's, then the plan's up to this one
+                        let upto = if i < h { p } else { rest + i - h + 1 };
+                        record(cur, upto, drops, false);
                         return None;
                     }
                 }
@@ -809,17 +982,19 @@ pub fn replayed(root: &AdrEnv, actions: &[usize]) -> (Vec<usize>, Value) {
 /// never worse than `plan`, and it is checked by replaying it through `root` itself: should
 /// that replay ever disagree, or leave the episode unfinished, `plan` is returned unchanged.
 pub fn improve(root: &AdrEnv, plan: Plan, cfg: &LocalConfig) -> (Plan, LocalStats) {
-    improve_memo(root, plan, cfg, MEMO_BITS, true)
+    improve_memo(root, plan, cfg, MEMO_BITS, true, true)
 }
 
-/// [`improve`] with a [`TransferMemo`] of `2^memo_bits` slots (0: none), and with its scans
-/// recalled ([`Search::scan`]) or not: both change its speed and nothing else (tested).
+/// [`improve`] with a [`TransferMemo`] of `2^memo_bits` slots (0: none), with its scans
+/// recalled ([`Search::scan`]) or not, and with its rejected changes recorded ([`Tried`]) or
+/// not: each changes its speed and nothing else (tested).
 pub(super) fn improve_memo(
     root: &AdrEnv,
     plan: Plan,
     cfg: &LocalConfig,
     memo_bits: u32,
     recall: bool,
+    tried: bool,
 ) -> (Plan, LocalStats) {
     let r0 = root.replay();
     let mut memo = TransferMemo::new(&r0, memo_bits);
@@ -842,6 +1017,7 @@ pub(super) fn improve_memo(
         },
         lag_poorer: cfg.lag_poorer,
         scans: recall.then(HashMap::new),
+        tried,
     };
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     search.descend(&mut cur);
@@ -852,15 +1028,7 @@ pub(super) fn improve_memo(
         let m = rng.random_range(1..=cfg.kick.min(len));
         let at = rng.random_range(0..=len - m);
         let tail: Vec<usize> = cur.plan[at + m..].to_vec();
-        let mut next = Current {
-            plan: cur.plan[..at].to_vec(),
-            states: cur.states[..=at].to_vec(),
-            gained: cur.gained[..=at].to_vec(),
-            debris_after: Vec::new(),
-            chain: Vec::new(),
-            reach: cur.reach[..=at].to_vec(),
-            reach_refuel: cur.reach_refuel[..=at].to_vec(),
-        };
+        let mut next = cur.prefix(at);
         next.extend(&tail, &mut search.memo);
         search.descend(&mut next);
         let v = next.value();
@@ -929,6 +1097,7 @@ mod tests {
             lag_s: f64::INFINITY,
             lag_poorer: false,
             scans: None,
+            tried: false,
         };
         (cur, search)
     }
@@ -1055,6 +1224,102 @@ mod tests {
         assert!(said > asked / 50 && said < asked, "{said} of {asked}");
     }
 
+    /// A change answered from the record of its earlier rejection ([`Tried`]) gets what its
+    /// replay gets. On greedy plans of each mission, random changes (an insertion, a
+    /// replacement, a move of up to [`RELOCATE_SPAN`] places) are tried at the reward that a
+    /// gain or a slack change needs; the plan is then rebuilt from a random position with its
+    /// tail edited (an action dropped, a debris inserted, two neighbours swapped), and each
+    /// change is tried again, from the records and replayed without them: the same value or
+    /// the same rejection every time, and some are answered from the records. Round after
+    /// round, so that records outlive several edits.
+    #[test]
+    fn a_recorded_rejection_answers_as_the_replay_would() {
+        let mut rng = ChaCha8Rng::seed_from_u64(13);
+        let (mut answered, mut compared) = (0, 0);
+        let need = |cur: &Current<'_>, gain: bool| {
+            let r = cur.value().reward;
+            if gain { r + 1e-9 } else { r - 1e-9 }
+        };
+        let bits = |v: Option<Value>| v.map(|v| (v.reward.to_bits(), v.slack.to_bits()));
+        for sc in Scenario::ALL {
+            for seed in 0..3 {
+                let env = AdrEnv::new(EnvConfig::for_scenario(sc), 500 + seed).unwrap();
+                let n = env.n_debris();
+                let (mut cur, mut search) = greedy_setup(&env);
+                for round in 0..40 {
+                    let len = cur.plan.len();
+                    if len < 4 {
+                        break;
+                    }
+                    let mut changes = Vec::new();
+                    for _ in 0..30 {
+                        let p = rng.random_range(0..len);
+                        let (head, rest) = match rng.random_range(0..3) {
+                            0 => (vec![rng.random_range(0..=n)], p),
+                            1 => (vec![rng.random_range(0..n)], p + 1),
+                            _ => {
+                                let q = (p + 2 + rng.random_range(0..RELOCATE_SPAN)).min(len);
+                                let mut h = cur.plan[p + 1..q].to_vec();
+                                h.push(cur.plan[p]);
+                                (h, q)
+                            }
+                        };
+                        changes.push((p, head, rest, rng.random_bool(0.5)));
+                    }
+                    search.tried = true;
+                    for (p, head, rest, gain) in &changes {
+                        search.head.clone_from(head);
+                        let at = need(&cur, *gain);
+                        search.try_change(&mut cur, *p, *rest, at);
+                    }
+                    let k = rng.random_range(1..len);
+                    let mut tail = cur.plan[k..].to_vec();
+                    match rng.random_range(0..3) {
+                        0 => {
+                            tail.remove(rng.random_range(0..tail.len()));
+                        }
+                        1 => {
+                            let d = rng.random_range(0..n);
+                            if !cur.plan.contains(&d) {
+                                tail.insert(rng.random_range(0..=tail.len()), d);
+                            }
+                        }
+                        _ => {
+                            if tail.len() >= 2 {
+                                let i = rng.random_range(0..tail.len() - 1);
+                                tail.swap(i, i + 1);
+                            }
+                        }
+                    }
+                    cur.rebuild_from(k, &tail, &mut search.memo);
+                    for (p, head, rest, gain) in &changes {
+                        if *rest > cur.plan.len() {
+                            continue;
+                        }
+                        search.head.clone_from(head);
+                        let at = need(&cur, *gain);
+                        search.tried = true;
+                        let before = search.stats.repeated;
+                        let recorded = search.try_change(&mut cur, *p, *rest, at);
+                        answered += search.stats.repeated - before;
+                        search.tried = false;
+                        let replayed = search.try_change(&mut cur, *p, *rest, at);
+                        assert_eq!(
+                            bits(recorded),
+                            bits(replayed),
+                            "{sc:?} seed {seed} round {round}: {head:?} at {p}, rest {rest}"
+                        );
+                        compared += 1;
+                    }
+                }
+            }
+        }
+        assert!(
+            answered > 100 && answered < compared,
+            "{answered} of {compared} answered from the records"
+        );
+    }
+
     /// With a lag, a replay is given up exactly when one of the plan's own actions comes more
     /// than the lag after it came in the plan: on greedy plans of each mission, for random
     /// insertions and replacements (a debris or a refuel), the largest such delay of the
@@ -1070,7 +1335,7 @@ mod tests {
             for seed in 0..2 {
                 let env = AdrEnv::new(EnvConfig::for_scenario(sc), 400 + seed).unwrap();
                 let n = env.n_debris();
-                let (cur, mut search) = greedy_setup(&env);
+                let (mut cur, mut search) = greedy_setup(&env);
                 let len = cur.plan.len();
                 for _ in 0..60 {
                     let p = rng.random_range(0..len);
@@ -1097,7 +1362,7 @@ mod tests {
                     search.head.clear();
                     search.head.push(a);
                     search.lag_s = f64::INFINITY;
-                    let free = search.try_change(&cur, p, rest, f64::NEG_INFINITY);
+                    let free = search.try_change(&mut cur, p, rest, f64::NEG_INFINITY);
                     let free = free.expect("a valid first action and no reward to reach");
                     for (poorer, most) in [false, true].into_iter().zip(most) {
                         if most == f64::NEG_INFINITY {
@@ -1106,7 +1371,7 @@ mod tests {
                         search.lag_poorer = poorer;
                         tried[usize::from(poorer)] += 1;
                         search.lag_s = most + 1.0;
-                        let above = search.try_change(&cur, p, rest, f64::NEG_INFINITY);
+                        let above = search.try_change(&mut cur, p, rest, f64::NEG_INFINITY);
                         let above = above.expect("never later than the lag");
                         assert!(
                             above.reward == free.reward && above.slack == free.slack,
@@ -1115,7 +1380,7 @@ mod tests {
                         if most > 1.0 {
                             let lagged = search.stats.lagged;
                             search.lag_s = most - 1.0;
-                            let below = search.try_change(&cur, p, rest, f64::NEG_INFINITY);
+                            let below = search.try_change(&mut cur, p, rest, f64::NEG_INFINITY);
                             assert!(below.is_none(), "{sc:?} {seed} p {p} a {a}: {most} s late");
                             assert_eq!(search.stats.lagged, lagged + 1);
                             cut[usize::from(poorer)] += 1;

@@ -828,15 +828,18 @@ fn local_search_returns_a_valid_plan_never_worse_than_its_start() {
     assert!(lagged > 0, "a lag of 2 hours gave up no replay");
 }
 
-/// The transfer memo and the recalled scans change the local search's speed and nothing else:
-/// with no memo, with 2 slots (mostly overwritten) and with the default 2^14, each with and
-/// without recalled scans, the same plan and the same counts (but the count of recalled
-/// replays), on full-size fields of each mission, with and without refuel pairs, and with a
-/// budget that runs out inside a scan; the recalled scans do answer some of the replays.
+/// The transfer memo, the recalled scans and the recorded rejections change the local
+/// search's speed and nothing else: with no memo, with 2 slots (mostly overwritten) and with
+/// the default 2^14, each with and without recalled scans and recorded rejections, the same
+/// plan and the same counts (but the counts of recalled and repeated replays, and with
+/// recorded rejections that of the bound's: a rejection answered from its record may come
+/// from the bound where the replay would have met a drop first), on full-size fields of each
+/// mission, with and without refuel pairs, and with a budget that runs out inside a scan; the
+/// recalled scans and the records do answer some of the replays.
 #[test]
-fn local_search_is_the_same_with_any_transfer_memo_and_recalled_scans() {
+fn local_search_is_the_same_with_any_transfer_memo_recalled_scans_and_recorded_rejections() {
     use crate::search::local::{LocalConfig, improve_memo};
-    let mut recalled = 0;
+    let (mut recalled, mut repeated) = (0, 0);
     for sc in SCENARIOS {
         for seed in 0..2 {
             let env = env_of(sc, 50, seed);
@@ -849,30 +852,38 @@ fn local_search_is_the_same_with_any_transfer_memo_and_recalled_scans() {
                     refuel_pairs,
                     ..Default::default()
                 };
-                let plain = improve_memo(&env, start.clone(), &cfg, 0, false);
+                let plain = improve_memo(&env, start.clone(), &cfg, 0, false, false);
                 assert!(plain.1.evals > 0);
-                assert_eq!(plain.1.recalled, 0);
+                assert_eq!((plain.1.recalled, plain.1.repeated), (0, 0));
                 for bits in [0, 1, 14] {
                     for recall in [false, true] {
-                        let (plan, mut stats) =
-                            improve_memo(&env, start.clone(), &cfg, bits, recall);
-                        if recall {
-                            assert!(stats.recalled <= stats.evals);
+                        for tried in [false, true] {
+                            let (plan, mut stats) =
+                                improve_memo(&env, start.clone(), &cfg, bits, recall, tried);
+                            assert!(stats.recalled + stats.repeated <= stats.evals);
+                            assert!(recall || stats.recalled == 0);
+                            assert!(tried || stats.repeated == 0);
                             recalled += stats.recalled;
+                            repeated += stats.repeated;
+                            (stats.recalled, stats.repeated) = (0, 0);
+                            let mut want = plain.1;
+                            if tried {
+                                want.bounded = stats.bounded;
+                            }
+                            assert_eq!(
+                                (plan, stats),
+                                (plain.0.clone(), want),
+                                "{sc:?} seed {seed}, refuel pairs {refuel_pairs}, 2^{bits} \
+                                 slots, recall {recall}, recorded rejections {tried}"
+                            );
                         }
-                        stats.recalled = 0;
-                        assert_eq!(
-                            (plan, stats),
-                            plain,
-                            "{sc:?} seed {seed}, refuel pairs {refuel_pairs}, 2^{bits} slots, \
-                             recall {recall}"
-                        );
                     }
                 }
             }
         }
     }
     assert!(recalled > 0, "no scan was recalled");
+    assert!(repeated > 0, "no rejection was answered from its record");
 }
 
 #[test]
