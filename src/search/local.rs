@@ -249,8 +249,8 @@ struct Current<'a> {
 /// the scans try again the changes before it, and most of their replays were rejected at a
 /// dropped debris a few steps on, before they reached what changed. The transfer memo
 /// answers most of such a replay's steps already, so the time saved is less than the steps
-/// (the first nominal field of seed 7000, the 1 600 000-plan row: 42 % of the replayed
-/// steps, 4 % of the instructions).
+/// (the first nominal field of seed 7000, the 1 600 000-plan row: about a quarter of the
+/// changes tried and 40 % of the replayed steps, 4 % of the instructions).
 #[derive(Clone)]
 struct Tried {
     /// The head's actions (the first `head_len`).
