@@ -283,6 +283,11 @@ impl Tried {
         Some(k)
     }
 
+    /// Whether the record still holds once the plan's actions from `p` on may change.
+    fn kept_before(&self, p: usize) -> bool {
+        self.upto as usize <= p
+    }
+
     fn is(&self, head: &[u16; TRIED_HEAD], len: usize, rest: usize) -> bool {
         self.rest as usize == rest && usize::from(self.head_len) == len && self.head == *head
     }
@@ -341,17 +346,14 @@ impl<'a> Current<'a> {
         self.chain_end.resize(len + 1, len);
         for q in (0..len).rev() {
             self.debris_after[q] = self.debris_after[q + 1] + usize::from(self.plan[q] < n);
-            self.chain_end[q] = match self.plan.get(q + 1) {
-                Some(&b) if b < n => self.chain_end[q + 1],
-                _ => q + 1,
-            };
             match self.plan.get(q + 1) {
                 Some(&b) if b < n => {
                     let (ldv, ldt) = root.least(self.plan[q], b);
                     let (dv, dt) = self.chain[q + 1];
                     self.chain[q] = (ldv + dv, ldt + dt);
+                    self.chain_end[q] = self.chain_end[q + 1];
                 }
-                _ => {}
+                _ => self.chain_end[q] = q + 1,
             }
         }
     }
@@ -365,7 +367,7 @@ impl<'a> Current<'a> {
         self.reach_refuel.truncate(p + 1);
         self.tried.truncate(p + 1);
         for t in &mut self.tried {
-            t.retain(|e| e.upto as usize <= p);
+            t.retain(|e| e.kept_before(p));
         }
         self.extend(actions, memo);
     }
@@ -384,7 +386,7 @@ impl<'a> Current<'a> {
             chain_end: Vec::new(),
             tried: self.tried[..=p]
                 .iter()
-                .map(|t| t.iter().filter(|e| e.upto as usize <= p).cloned().collect())
+                .map(|t| t.iter().filter(|e| e.kept_before(p)).cloned().collect())
                 .collect(),
         }
     }
@@ -530,8 +532,9 @@ impl<'a> Search<'a> {
         let key = (self.tried && reach < f64::INFINITY)
             .then(|| Tried::key(&self.head))
             .flatten();
-        if let Some(k) = &key
-            && let Some(e) = cur.tried[p].iter().find(|e| e.is(k, h, rest))
+        // the record of this change, if any: the one a rejection below replaces
+        let found = key.and_then(|k| cur.tried[p].iter().position(|e| e.is(&k, h, rest)));
+        if let Some(e) = found.map(|i| &cur.tried[p][i])
             && e.rejects(reach, visit, need)
         {
             self.stats.evals += 1;
@@ -549,10 +552,9 @@ impl<'a> Search<'a> {
                 drops,
                 bound,
             };
-            let t = &mut cur.tried[p];
-            match t.iter_mut().find(|x| x.is(&head, h, rest)) {
-                Some(x) => *x = e,
-                None => t.push(e),
+            match found {
+                Some(i) => cur.tried[p][i] = e,
+                None => cur.tried[p].push(e),
             }
         };
         let mut drops = 0u8;
