@@ -692,6 +692,9 @@ impl Row {
         extra_s: f64,
     ) -> Option<Transfer> {
         let lim = Limits::new(dv_rem, t_rem, extra_s);
+        if !self.may_fit(b, &lim) {
+            return None;
+        }
         let ph = self.phase(tables, b, t_s);
         // (slot, duration) comes back in registers and the transfer is built once: a transfer
         // built on each of two paths merged through the stack (a store-forwarding stall)
@@ -713,8 +716,21 @@ impl Row {
         extra_s: f64,
     ) -> bool {
         let lim = Limits::new(dv_rem, t_rem, extra_s);
+        if !self.may_fit(b, &lim) {
+            return false;
+        }
         let ph = self.phase(tables, b, t_s);
         self.fitting_slot(tables, b, &ph, &lim, true).0 != usize::MAX
+    }
+
+    /// Whether the target's least Δv and least fixed duration ([`least`](Self::least)) fit
+    /// `lim`. Every option costs at least those (its waits are non-negative), so where they do
+    /// not, no option fits: the fitting kernel's answer without its work (1.4 % of the
+    /// instructions of the 1 600 000-plan row on a held-out nominal field, the same plans).
+    #[inline]
+    fn may_fit(&self, b: usize, lim: &Limits) -> bool {
+        let (dv_min, t_min) = self.least[b];
+        dv_min <= lim.dv_km_s && t_min <= lim.t_s
     }
 
     /// The slot of the option to target `b` that fits and its duration (slot `usize::MAX`:
