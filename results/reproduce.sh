@@ -27,7 +27,7 @@ $bin --planners "$(restarts 5 6 7 8)" --scenarios nominal,fuel --cases 100 --see
 $bin --planners "$(restarts 9 10 11 12)" --scenarios nominal,fuel --cases 100 --seed 1000 --no-plots --out results/best-known-restarts/nominal-fuel-3
 $bin --planners "$(restarts 13 14 15 16)" --scenarios nominal,fuel --cases 100 --seed 1000 --no-plots --out results/best-known-restarts/nominal-fuel-4
 # the study's comparison, the object-wise policies, MCTS with greedy rollouts, and the search
-# planners (16-27 min on 2 cores with this version, by the day and the hour; 16 min on 2026-12-21)
+# planners (12-27 min on 2 cores with this version, by the day and the hour; 12 min on 2026-12-22)
 $bin $ck --planners mcts,mcts-greedy,greedy-ratio,rollout --planners-file configs/planners.toml \
     --scenarios nominal,time,fuel --cases 100 --seed 1000 --out results
 # search with the distilled MLP as base policy, prior and value, against the same searches with
