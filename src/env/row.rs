@@ -119,7 +119,8 @@ pub struct Row {
     cols: RowCols,
     /// Per target, the least Δv (km/s) and the least fixed duration (s) of its valid options
     /// (+∞ where none is valid): what any transfer to it costs at least, at any time (the
-    /// phase waits only add to the fixed part). Bounds for searches ([`Replay::must_fail`]).
+    /// phase waits only add to the fixed part). Bounds for searches ([`Replay::must_fail`]),
+    /// and the test before the fitting kernel (`Row::may_fit`).
     ///
     /// [`Replay::must_fail`]: super::Replay::must_fail
     pub least: Vec<(f64, f64)>,
@@ -725,8 +726,9 @@ impl Row {
 
     /// Whether the target's least Δv and least fixed duration ([`least`](Self::least)) fit
     /// `lim`. Every option costs at least those (its waits are non-negative), so where they do
-    /// not, no option fits: the fitting kernel's answer without its work (1.4 % of the
-    /// instructions of the 1 600 000-plan row on a held-out nominal field, the same plans).
+    /// not, no option fits: the fitting kernel's answer without its work, and without the
+    /// phase terms (2 % of the instructions of the 1 600 000-plan row on a held-out nominal
+    /// field, the same plans).
     #[inline]
     fn may_fit(&self, b: usize, lim: &Limits) -> bool {
         let (dv_min, t_min) = self.least[b];
