@@ -567,8 +567,12 @@ impl<'a> Search<'a> {
             match self.scratch.step_memo(a, &mut self.memo) {
                 Some(r) => {
                     reward += r;
-                    // past the head, step i took the plan's own action rest + i - h
-                    if i >= h && self.lags(&cur.states[rest + i - h + 1]) {
+                    // past the head, step i took the plan's own action rest + i - h (without
+                    // a lag, nothing to compare)
+                    if i >= h
+                        && self.lag_s < f64::INFINITY
+                        && self.lags(&cur.states[rest + i - h + 1])
+                    {
                         self.stats.evals += 1;
                         self.stats.lagged += 1;
                         return None;
