@@ -732,7 +732,7 @@ impl Row {
     #[inline]
     fn may_fit(&self, b: usize, lim: &Limits) -> bool {
         let (dv_min, t_min) = self.least[b];
-        dv_min <= lim.dv_km_s && t_min <= lim.t_s
+        lim.fits(dv_min, t_min)
     }
 
     /// The slot of the option to target `b` that fits and its duration (slot `usize::MAX`:

@@ -567,12 +567,8 @@ impl<'a> Search<'a> {
             match self.scratch.step_memo(a, &mut self.memo) {
                 Some(r) => {
                     reward += r;
-                    // past the head, step i took the plan's own action rest + i - h (without
-                    // a lag, nothing to compare)
-                    if i >= h
-                        && self.lag_s < f64::INFINITY
-                        && self.lags(&cur.states[rest + i - h + 1])
-                    {
+                    // past the head, step i took the plan's own action rest + i - h
+                    if i >= h && self.lags(cur, rest + i - h + 1) {
                         self.stats.evals += 1;
                         self.stats.lagged += 1;
                         return None;
@@ -623,9 +619,14 @@ impl<'a> Search<'a> {
     }
 
     /// Whether the scratch state, a replay's step onto one of the plan's own actions, lags
-    /// `plan`, the plan's state after that action ([`LocalConfig::lag`]).
+    /// `cur.states[j]`, the plan's state after that action ([`LocalConfig::lag`]); without a
+    /// lag, never (and that state is not read).
     #[inline]
-    fn lags(&self, plan: &Replay<'a>) -> bool {
+    fn lags(&self, cur: &Current<'a>, j: usize) -> bool {
+        if self.lag_s == f64::INFINITY {
+            return false;
+        }
+        let plan = &cur.states[j];
         self.scratch.t_s() > plan.t_s() + self.lag_s
             && !(self.lag_poorer && self.scratch.dv_rem_km_s() > plan.dv_rem_km_s())
     }
