@@ -44,7 +44,7 @@ impl Clone for Replay<'_> {
         }
     }
 
-    /// Reuses `self`'s visited buffer (through [`Progress`]'s `clone_from`).
+    /// Reuses `self`'s visited buffer (through `Progress::clone_from`).
     fn clone_from(&mut self, other: &Self) {
         self.tables = other.tables;
         self.mission = other.mission;

@@ -654,7 +654,7 @@ impl Row {
     ///
     /// The options, in index order, each replace the best when its J is lower by more than the
     /// tie tolerance; every option is computed in one vectorised pass and the rule applied by
-    /// the sweep's rule, [`pick`] (the same choice, see there).
+    /// the sweep's rule, `pick` (the same choice, see there).
     #[inline]
     pub fn evaluate(
         &self,

@@ -25,7 +25,7 @@
 //! replays that plan; it searches again only if the episode leaves the plan
 //! (which a deterministic environment never does).
 //!
-//! With `polish`, the best plan then goes through a [`local`](super::local) search
+//! With `polish`, the best plan then goes through a [`super::local`] search
 //! (insertions, replacements, moves, ruin-and-recreate kicks) before it is played.
 //!
 //! With `greedy_width`, a second beam over greedy-ratio completions (that width, `greedy_top_k`)
@@ -65,7 +65,7 @@ pub struct BeamConfig {
     pub dedup: bool,
     /// The policy that completes partial plans.
     pub base: BaseSpec,
-    /// Local search on the best plan found ([`local`](super::local)): changed plans replayed
+    /// Local search on the best plan found ([`super::local`]): changed plans replayed
     /// at most (0: none), and the most actions a kick removes. Its kicks are seeded by the
     /// episode's seed and [`BeamConfig::seed`].
     pub polish: usize,

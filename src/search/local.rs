@@ -134,7 +134,7 @@ pub struct LocalStats {
     /// outcome).
     pub recalled: usize,
     /// Of the changed plans counted in `evals`, those rejected from the record of the same
-    /// change's earlier rejection instead of replayed ([`Tried`]).
+    /// change's earlier rejection instead of replayed (`Tried`).
     pub repeated: usize,
     /// Reward gained over the starting plan.
     pub gain: f64,
