@@ -455,111 +455,9 @@ impl Registry {
                 })))
             }
             "mcts" | "mcts-greedy" | "mcts-minmax" | "mcts-greedy-minmax" => {
-                let greedy = spec.name.contains("greedy");
-                let minmax = spec.name.contains("minmax");
-                let base = &self.mcts;
-                let roll = if greedy {
-                    [
-                        ("greedy-ratio", RolloutPolicy::GreedyRatio),
-                        ("uniform", RolloutPolicy::Uniform),
-                    ]
-                } else {
-                    [
-                        ("uniform", RolloutPolicy::Uniform),
-                        ("greedy-ratio", RolloutPolicy::GreedyRatio),
-                    ]
-                };
-                let cfg = MctsConfig {
-                    simulations: p.count("sims", base.simulations, 1)?,
-                    exploration: p.real("c", base.exploration, 0.0, 1e6)?,
-                    rollout_depth: p.count("depth", base.rollout_depth, 0)?,
-                    rollout: p.choice("rollout", &roll)?,
-                    normalize_q: p.flag("minmax", minmax)?,
-                    reuse_tree: p.flag("reuse", base.reuse_tree)?,
-                    seed: p.get("seed", base.seed, "a whole number")?,
-                };
-                cfg.validate()?;
-                Ok(Box::new(FnFactory::new(p.finish()?, move || {
-                    Box::new(Mcts::new(cfg.clone()))
-                })))
+                self.mcts(p, &spec.name)
             }
-            "beam" => {
-                let d = BeamConfig::default();
-                let width = p.count("width", d.width, 1)?;
-                let top_k = p.count("top_k", d.top_k, 0)?;
-                let dedup = p.flag("dedup", d.dedup)?;
-                let reuse = p.flag("reuse", d.reuse)?;
-                let score = p.choice(
-                    "base",
-                    &[
-                        ("greedy-ratio", Score::Ratio),
-                        ("greedy-dv", Score::Dv),
-                        ("greedy-time", Score::Time),
-                    ],
-                )?;
-                let net = self.net(&mut p, false)?;
-                let base = net.clone().map_or(BaseSpec::Greedy(score), BaseSpec::Net);
-                let polish = p.count("polish", d.polish, 0)?;
-                let kick = p.count("kick", d.kick, 0)?;
-                let near = p.count("near", d.near, 0)?;
-                let greedy_width = p.count("greedy_width", d.greedy_width, 0)?;
-                let greedy_top_k = p.count("greedy_top_k", d.greedy_top_k, 0)?;
-                let refuel_pairs = p.flag("refuel_pairs", d.refuel_pairs)?;
-                let seed = p.get("seed", d.seed, "a whole number")?;
-                let alt_starts = p.count("alt_starts", d.alt_starts, 0)?;
-                let relink = p.count("relink", d.relink, 0)?;
-                let lag = p.real("lag", d.lag, 0.0, 1e6)?;
-                let lag_poorer = p.flag("lag_poorer", d.lag_poorer)?;
-                p.unused(
-                    &[
-                        "kick",
-                        "near",
-                        "refuel_pairs",
-                        "seed",
-                        "alt_starts",
-                        "lag",
-                        "lag_poorer",
-                    ],
-                    polish > 0,
-                    "polish is above 0 (it sets the local search)",
-                )?;
-                p.unused(
-                    &["greedy_top_k"],
-                    greedy_width > 0,
-                    "greedy_width is above 0",
-                )?;
-                if lag_poorer && lag == 0.0 {
-                    return Err(p.err("lag_poorer", "needs lag above 0".to_string()));
-                }
-                if relink > polish {
-                    return Err(p.err(
-                        "relink",
-                        format!("must be at most polish ({polish}), got {relink}"),
-                    ));
-                }
-                let cfg = BeamConfig {
-                    alt_starts,
-                    relink,
-                    lag,
-                    lag_poorer,
-                    width,
-                    top_k,
-                    dedup,
-                    base,
-                    polish,
-                    kick,
-                    near,
-                    greedy_width,
-                    greedy_top_k,
-                    refuel_pairs,
-                    reuse,
-                    seed,
-                };
-                with_net(
-                    FnFactory::new(p.finish()?, move || Box::new(Beam::new(cfg.clone()))),
-                    net,
-                )
-            }
+            "beam" => self.beam(p),
             "policy-rollout" => {
                 let top_k = p.count("top_k", 0, 0)?;
                 let net = self.net(&mut p, false)?;
@@ -574,51 +472,165 @@ impl Registry {
                     net,
                 )
             }
-            "puct" | "gumbel" => {
-                let d = PuctConfig::default();
-                let net = self.net(&mut p, false)?;
-                let roots = if spec.name == "gumbel" {
-                    [("gumbel", RootRule::Gumbel), ("puct", RootRule::Puct)]
-                } else {
-                    [("puct", RootRule::Puct), ("gumbel", RootRule::Gumbel)]
-                };
-                let cfg = PuctConfig {
-                    simulations: p.count("sims", d.simulations, 1)?,
-                    c_puct: p.real("c", d.c_puct, 0.0, 1e6)?,
-                    lambda: p.real("lambda", d.lambda, 0.0, 1.0)?,
-                    backup: p.choice("backup", &[("max", Backup::Max), ("mean", Backup::Mean)])?,
-                    root: p.choice("root", &roots)?,
-                    considered: p.count("considered", d.considered, 1)?,
-                    gumbel_scale: p.real("gumbel_scale", d.gumbel_scale, 0.0, 1e6)?,
-                    c_visit: d.c_visit,
-                    c_scale: d.c_scale,
-                    reuse: p.flag("reuse", d.reuse)?,
-                    expand_root: p.flag("expand_root", d.expand_root)?,
-                    batch: p.count("batch", d.batch, 1)?,
-                    seed: p.get("seed", d.seed, "a whole number")?,
-                    net: net.clone(),
-                };
-                p.unused(
-                    &["considered", "gumbel_scale", "seed"],
-                    cfg.root == RootRule::Gumbel,
-                    "the root is gumbel",
-                )?;
-                p.unused(
-                    &["lambda"],
-                    net.is_some(),
-                    "a policy gives the network value it mixes with",
-                )?;
-                with_net(
-                    FnFactory::new(p.finish()?, move || Box::new(Puct::new(cfg.clone()))),
-                    net,
-                )
-            }
+            "puct" | "gumbel" => self.puct(p, &spec.name),
             other => Err(Error::UnknownName {
                 kind: "planner",
                 name: other.to_string(),
                 expected: PLANNERS.map(|p| p.0).join(", "),
             }),
         }
+    }
+
+    /// `mcts` and its variants `name` (`-greedy`: greedy-ratio rollouts, `-minmax`: min-max
+    /// normalised values).
+    fn mcts(&self, mut p: Params<'_>, name: &str) -> Result<Box<dyn PlannerFactory>> {
+        let greedy = name.contains("greedy");
+        let minmax = name.contains("minmax");
+        let base = &self.mcts;
+        let roll = if greedy {
+            [
+                ("greedy-ratio", RolloutPolicy::GreedyRatio),
+                ("uniform", RolloutPolicy::Uniform),
+            ]
+        } else {
+            [
+                ("uniform", RolloutPolicy::Uniform),
+                ("greedy-ratio", RolloutPolicy::GreedyRatio),
+            ]
+        };
+        let cfg = MctsConfig {
+            simulations: p.count("sims", base.simulations, 1)?,
+            exploration: p.real("c", base.exploration, 0.0, 1e6)?,
+            rollout_depth: p.count("depth", base.rollout_depth, 0)?,
+            rollout: p.choice("rollout", &roll)?,
+            normalize_q: p.flag("minmax", minmax)?,
+            reuse_tree: p.flag("reuse", base.reuse_tree)?,
+            seed: p.get("seed", base.seed, "a whole number")?,
+        };
+        cfg.validate()?;
+        Ok(Box::new(FnFactory::new(p.finish()?, move || {
+            Box::new(Mcts::new(cfg.clone()))
+        })))
+    }
+
+    /// `beam`: its parameters, checked together.
+    fn beam(&mut self, mut p: Params<'_>) -> Result<Box<dyn PlannerFactory>> {
+        let d = BeamConfig::default();
+        let width = p.count("width", d.width, 1)?;
+        let top_k = p.count("top_k", d.top_k, 0)?;
+        let dedup = p.flag("dedup", d.dedup)?;
+        let reuse = p.flag("reuse", d.reuse)?;
+        let score = p.choice(
+            "base",
+            &[
+                ("greedy-ratio", Score::Ratio),
+                ("greedy-dv", Score::Dv),
+                ("greedy-time", Score::Time),
+            ],
+        )?;
+        let net = self.net(&mut p, false)?;
+        let base = net.clone().map_or(BaseSpec::Greedy(score), BaseSpec::Net);
+        let polish = p.count("polish", d.polish, 0)?;
+        let kick = p.count("kick", d.kick, 0)?;
+        let near = p.count("near", d.near, 0)?;
+        let greedy_width = p.count("greedy_width", d.greedy_width, 0)?;
+        let greedy_top_k = p.count("greedy_top_k", d.greedy_top_k, 0)?;
+        let refuel_pairs = p.flag("refuel_pairs", d.refuel_pairs)?;
+        let seed = p.get("seed", d.seed, "a whole number")?;
+        let alt_starts = p.count("alt_starts", d.alt_starts, 0)?;
+        let relink = p.count("relink", d.relink, 0)?;
+        let lag = p.real("lag", d.lag, 0.0, 1e6)?;
+        let lag_poorer = p.flag("lag_poorer", d.lag_poorer)?;
+        p.unused(
+            &[
+                "kick",
+                "near",
+                "refuel_pairs",
+                "seed",
+                "alt_starts",
+                "lag",
+                "lag_poorer",
+            ],
+            polish > 0,
+            "polish is above 0 (it sets the local search)",
+        )?;
+        p.unused(
+            &["greedy_top_k"],
+            greedy_width > 0,
+            "greedy_width is above 0",
+        )?;
+        if lag_poorer && lag == 0.0 {
+            return Err(p.err("lag_poorer", "needs lag above 0".to_string()));
+        }
+        if relink > polish {
+            return Err(p.err(
+                "relink",
+                format!("must be at most polish ({polish}), got {relink}"),
+            ));
+        }
+        let cfg = BeamConfig {
+            alt_starts,
+            relink,
+            lag,
+            lag_poorer,
+            width,
+            top_k,
+            dedup,
+            base,
+            polish,
+            kick,
+            near,
+            greedy_width,
+            greedy_top_k,
+            refuel_pairs,
+            reuse,
+            seed,
+        };
+        with_net(
+            FnFactory::new(p.finish()?, move || Box::new(Beam::new(cfg.clone()))),
+            net,
+        )
+    }
+
+    /// `puct`, and `gumbel` (`puct` with a Gumbel root by default).
+    fn puct(&mut self, mut p: Params<'_>, name: &str) -> Result<Box<dyn PlannerFactory>> {
+        let d = PuctConfig::default();
+        let net = self.net(&mut p, false)?;
+        let roots = if name == "gumbel" {
+            [("gumbel", RootRule::Gumbel), ("puct", RootRule::Puct)]
+        } else {
+            [("puct", RootRule::Puct), ("gumbel", RootRule::Gumbel)]
+        };
+        let cfg = PuctConfig {
+            simulations: p.count("sims", d.simulations, 1)?,
+            c_puct: p.real("c", d.c_puct, 0.0, 1e6)?,
+            lambda: p.real("lambda", d.lambda, 0.0, 1.0)?,
+            backup: p.choice("backup", &[("max", Backup::Max), ("mean", Backup::Mean)])?,
+            root: p.choice("root", &roots)?,
+            considered: p.count("considered", d.considered, 1)?,
+            gumbel_scale: p.real("gumbel_scale", d.gumbel_scale, 0.0, 1e6)?,
+            c_visit: d.c_visit,
+            c_scale: d.c_scale,
+            reuse: p.flag("reuse", d.reuse)?,
+            expand_root: p.flag("expand_root", d.expand_root)?,
+            batch: p.count("batch", d.batch, 1)?,
+            seed: p.get("seed", d.seed, "a whole number")?,
+            net: net.clone(),
+        };
+        p.unused(
+            &["considered", "gumbel_scale", "seed"],
+            cfg.root == RootRule::Gumbel,
+            "the root is gumbel",
+        )?;
+        p.unused(
+            &["lambda"],
+            net.is_some(),
+            "a policy gives the network value it mixes with",
+        )?;
+        with_net(
+            FnFactory::new(p.finish()?, move || Box::new(Puct::new(cfg.clone()))),
+            net,
+        )
     }
 }
 
