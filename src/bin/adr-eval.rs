@@ -82,7 +82,8 @@ struct CurveArgs {
 
 #[derive(Args, Debug)]
 struct RunArgs {
-    /// PPO checkpoint directories (run directories or checkpoints/NAME) to evaluate. With neither
+    /// PPO checkpoint directories (run directories, or the bare name of a shipped checkpoint:
+    /// objectwise-randomized) to evaluate. With neither
     /// checkpoints nor --planners, runs the study's comparison: the shipped checkpoints/nominal and
     /// checkpoints/randomized, mcts, greedy-ratio and rollout.
     checkpoints: Vec<PathBuf>,

@@ -851,6 +851,58 @@ fn defaults_work_outside_the_repository_root() {
     assert_eq!(got, shipped);
 }
 
+/// A shipped checkpoint is found by its bare name, as the tables label it, from any directory:
+/// as a positional checkpoint and as a planner's `policy=`, so a row's label pasted back into
+/// `--planners` runs the same planner; a bare name that is not shipped is refused, naming both
+/// places looked in.
+#[test]
+fn shipped_checkpoints_are_found_by_their_bare_names() {
+    let d = tempfile::tempdir().unwrap();
+    let o = eval_bin()
+        .current_dir(d.path())
+        .args(["objectwise-nominal", "--planners"])
+        .arg("policy-rollout:policy=objectwise-randomized,top_k=2")
+        .args([
+            "--cases",
+            "1",
+            "--scenarios",
+            "time",
+            "--no-plots",
+            "--out",
+            "out",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let table = String::from_utf8_lossy(&o.stdout);
+    for row in [
+        "| time | objectwise-nominal |",
+        "| time | policy-rollout:top_k=2,policy=objectwise-randomized |",
+    ] {
+        assert!(table.contains(row), "{row} missing:\n{table}");
+    }
+    let o = eval_bin()
+        .current_dir(d.path())
+        .args(["--planners", "puct:policy=no-such-policy"])
+        .args(["--cases", "1", "--no-plots", "--out", "out2"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let e = String::from_utf8_lossy(&o.stderr);
+    let built = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("checkpoints/no-such-policy");
+    for needle in [
+        "puct.policy",
+        "checkpoints/no-such-policy nor",
+        &built.display().to_string(),
+    ] {
+        assert!(e.contains(needle), "{needle}: {e}");
+    }
+    assert!(
+        !d.path().join("out2/table.md").exists(),
+        "outputs were written"
+    );
+}
+
 /// A kickstarted run records the SHA-256 of its expert's checkpoint weights in its config.toml,
 /// and a config pinning other weights is refused, naming the setting.
 #[test]
