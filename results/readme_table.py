@@ -1,9 +1,19 @@
 #!/usr/bin/env python3
-"""Print the README's main results table from results/summary.json (and the offline searches of
-results/best-known-search/summary.json), in the README's format. Usage:
-python3 results/readme_table.py [summary.json ...]"""
+"""Print the README's main results table from results/summary.json, the offline searches of
+results/best-known-search/summary.json and the 5 M-plan row of results/best-known-long/ (run
+in two parts: nominal and reduced fuel, reduced time), in the README's format. A planner's
+scenarios may come from several files (one row, in the first file's scenario order); rows are
+in the order the planners first appear. Usage: python3 results/readme_table.py [summary.json ...]"""
 import json
 import sys
+
+DEFAULT = [
+    "results/summary.json",
+    "results/best-known-search/summary.json",
+    "results/best-known-long/nominal-fuel/summary.json",
+    "results/best-known-long/time/summary.json",
+]
+SCENARIOS = ["nominal", "time", "fuel"]
 
 
 def secs(s):
@@ -17,24 +27,31 @@ def secs(s):
 
 
 def main(paths):
+    cell, order = {}, []
+    for path in paths:
+        d = json.load(open(path))
+        run = d.get("run") or {}
+        listed = run.get("planners") or [r["planner"] for r in d["summary"]]
+        for p in listed:
+            if p not in order:
+                order.append(p)
+        for r in d["summary"]:
+            key = (r["scenario"], r["planner"])
+            if key in cell:
+                sys.exit(f"{path}: {key} is in an earlier file too")
+            cell[key] = r
     print("| planner | nominal | time | fuel | s/case (median: nominal / time / fuel) "
           "| gap to best known (nominal / time / fuel) |")
     print("|---|---:|---:|---:|---|---|")
-    for path in paths:
-        d = json.load(open(path))
-        cell = {(r["scenario"], r["planner"]): r for r in d["summary"]}
-        run = d.get("run") or {}
-        seen = lambda k: list(dict.fromkeys(r[k] for r in d["summary"]))
-        scen = run.get("scenarios") or seen("scenario")
-        for p in run.get("planners") or seen("planner"):
-            rows = [cell[(s, p)] for s in scen]
-            vis = " | ".join(f"{r['visits_mean']:.2f}" for r in rows)
-            sec = " / ".join(secs(r["seconds_median"]) for r in rows)
-            gap = " / ".join(
-                f"{r['gap_pct']:.1f} %" if r.get("gap_pct") is not None else "—" for r in rows
-            )
-            print(f"| `{p}` | {vis} | {sec} | {gap} |")
+    for p in order:
+        rows = [cell.get((s, p)) for s in SCENARIOS]
+        vis = " | ".join(f"{r['visits_mean']:.2f}" if r else "—" for r in rows)
+        sec = " / ".join(secs(r["seconds_median"]) if r else "—" for r in rows)
+        gap = " / ".join(
+            f"{r['gap_pct']:.1f} %" if r and r.get("gap_pct") is not None else "—" for r in rows
+        )
+        print(f"| `{p}` | {vis} | {sec} | {gap} |")
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:] or ["results/summary.json", "results/best-known-search/summary.json"])
+    main(sys.argv[1:] or DEFAULT)
