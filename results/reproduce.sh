@@ -52,6 +52,12 @@ for d in results/distill results/distill/search results/distill/objectwise \
     results/distill/objectwise-search $offline; do
     $bin merge $d --out $d --best-known results/best_known.csv --no-plots
 done
+# the 3 M-plan row with a deadline: its local search stops 0.9 s after the search began, so its
+# seconds are bounded and its plans depend on the machine's speed (not part of the reference,
+# about 1.5 min on 2 cores)
+dl="beam:width=4,top_k=4,policy=$ow,polish=3000000,near=5,greedy_width=8,refuel_pairs=true,alt_starts=1,relink=1200000,deadline=0.9"
+$bin --planners "$dl" --best-known results/best_known.csv --scenarios nominal,time,fuel --cases 100 --seed 1000 \
+    --threads 2 --no-plots --out results/deadline
 # one case per scenario with a step trace, for the mission-timeline figures
 $bin $ck --planners mcts,greedy-ratio,rollout,beam:top_k=8 --scenarios nominal,time,fuel --cases 1 --seed 1000 --out results/timeline --trace results/timeline/trace.csv
 # object-wise policies on fields of 20 and 100 debris

@@ -55,7 +55,7 @@ pub const PLANNERS: [(&str, &str); 14] = [
     ),
     (
         "beam",
-        "beam search over partial plans; width=16, top_k=0 (all), dedup=true, base=greedy-ratio|greedy-dv|greedy-time, policy=CHECKPOINT (network completions instead of base), polish=0 (local search on the best plan: changed plans replayed), kick=3 (most actions a ruin-and-recreate kick removes), near=0 (that search tries only the near debris cheapest to reach; 0: all), refuel_pairs=false (it also tries a refuel then a debris near the station as one change), greedy_width=0 (a second beam over greedy-ratio of this width, greedy_top_k=8, whose best plan is a second start of that search, each start with half of polish), alt_starts=0 (more starts: the first beam's best plans with other first actions, up to this many; polish split equally over all starts), relink=0 (replayed plans of polish kept for path relinking: the local search from the best crossing of the two best polished starts; needs two starts), lag=0 (hours: that search gives up a replay that reaches one of the plan's own actions this much later than the plan did, a heuristic cut; 0: never), lag_poorer=false (with lag, only the lagging replays with no more Δv left than the plan had there), seed=0 (mixed into the episode's seed for that search's kicks: another seed, another local search), reuse=true (a child following its parent's completion takes the rest of it)",
+        "beam search over partial plans; width=16, top_k=0 (all), dedup=true, base=greedy-ratio|greedy-dv|greedy-time, policy=CHECKPOINT (network completions instead of base), polish=0 (local search on the best plan: changed plans replayed), kick=3 (most actions a ruin-and-recreate kick removes), near=0 (that search tries only the near debris cheapest to reach; 0: all), refuel_pairs=false (it also tries a refuel then a debris near the station as one change), greedy_width=0 (a second beam over greedy-ratio of this width, greedy_top_k=8, whose best plan is a second start of that search, each start with half of polish), alt_starts=0 (more starts: the first beam's best plans with other first actions, up to this many; polish split equally over all starts), relink=0 (replayed plans of polish kept for path relinking: the local search from the best crossing of the two best polished starts; needs two starts), lag=0 (hours: that search gives up a replay that reaches one of the plan's own actions this much later than the plan did, a heuristic cut; 0: never), lag_poorer=false (with lag, only the lagging replays with no more Δv left than the plan had there), deadline=0 (seconds from the search's start by which that search stops, whatever of polish is left; the plans then depend on the machine's speed; 0: never), seed=0 (mixed into the episode's seed for that search's kicks: another seed, another local search), reuse=true (a child following its parent's completion takes the rest of it)",
     ),
     (
         "policy-rollout",
@@ -541,6 +541,7 @@ impl Registry {
         let relink = p.count("relink", d.relink, 0)?;
         let lag = p.real("lag", d.lag, 0.0, 1e6)?;
         let lag_poorer = p.flag("lag_poorer", d.lag_poorer)?;
+        let deadline = p.real("deadline", d.deadline, 0.0, 1e6)?;
         p.unused(
             &[
                 "kick",
@@ -550,6 +551,7 @@ impl Registry {
                 "alt_starts",
                 "lag",
                 "lag_poorer",
+                "deadline",
             ],
             polish > 0,
             "polish is above 0 (it sets the local search)",
@@ -569,6 +571,7 @@ impl Registry {
             ));
         }
         let cfg = BeamConfig {
+            deadline,
             alt_starts,
             relink,
             lag,
@@ -779,6 +782,11 @@ mod tests {
             (&["beam:kick=2"][..], "beam.kick", "polish is above 0"),
             (&["beam:seed=4"][..], "beam.seed", "polish is above 0"),
             (&["beam:lag=6"][..], "beam.lag", "polish is above 0"),
+            (
+                &["beam:deadline=1"][..],
+                "beam.deadline",
+                "polish is above 0",
+            ),
             (
                 &["beam:alt_starts=1"][..],
                 "beam.alt_starts",

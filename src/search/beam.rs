@@ -45,8 +45,17 @@
 //! the rest of the kept budget. Two local optima from different starts often share most of
 //! their debris in different orders; a crossing starts between them, where neither descent
 //! went (`configs/planners.toml` for what it gave on held-out fields).
+//!
+//! With `deadline`, the local search also stops that many seconds after the search began,
+//! whatever of `polish` is left: a latency bound for a planner that must answer in time, where
+//! the budget alone gives the same plans on every machine but not the same seconds. The time
+//! left after the beams is shared among the starts as the budget is (start `i` stops by the
+//! share of it that its and the earlier starts' budgets take; relinking by the deadline); the
+//! beams themselves always run whole. A search the clock stopped depends on the machine's
+//! speed; one the deadline did not reach is the search without it (tested).
 
 use std::collections::{BTreeMap, HashMap};
+use std::time::{Duration, Instant};
 
 use crate::baselines::Score;
 use crate::env::AdrEnv;
@@ -102,11 +111,15 @@ pub struct BeamConfig {
     /// See `lag`: give up only the lagging replays that also have no more Δv left than the
     /// plan had there ([`LocalConfig::lag_poorer`]).
     pub lag_poorer: bool,
+    /// Seconds from the start of a search by which its local search (`polish`) stops, whatever
+    /// of its budget is left (module docs; 0: the budget alone).
+    pub deadline: f64,
 }
 
 impl BeamConfig {
-    /// The local search `polish` describes, with `evals` replayed plans and kick seed `seed`.
-    pub(super) fn local(&self, evals: usize, seed: u64) -> LocalConfig {
+    /// The local search `polish` describes, with `evals` replayed plans, kick seed `seed`, and
+    /// stopped at `stop` if the clock gets there first.
+    pub(super) fn local(&self, evals: usize, seed: u64, stop: Option<Instant>) -> LocalConfig {
         LocalConfig {
             evals,
             kick: self.kick,
@@ -115,6 +128,7 @@ impl BeamConfig {
             refuel_pairs: self.refuel_pairs,
             lag: self.lag,
             lag_poorer: self.lag_poorer,
+            stop,
         }
     }
 }
@@ -138,6 +152,7 @@ impl Default for BeamConfig {
             relink: 0,
             lag: LocalConfig::default().lag,
             lag_poorer: LocalConfig::default().lag_poorer,
+            deadline: 0.0,
         }
     }
 }
@@ -190,6 +205,7 @@ impl Beam {
 
     /// Search from `root` and return the best complete plan found.
     pub fn search(&mut self, root: &AdrEnv) -> Plan {
+        let began = Instant::now();
         self.last = BeamStats::default();
         let (best, alts) = self.beam(root, false, self.cfg.width, self.cfg.top_k);
         let mut starts = vec![best];
@@ -201,7 +217,9 @@ impl Beam {
         if self.cfg.polish == 0 {
             return best_of(&starts).clone();
         }
-        self.polish(root, starts)
+        let end =
+            (self.cfg.deadline > 0.0).then(|| began + Duration::from_secs_f64(self.cfg.deadline));
+        self.polish(root, starts, end)
     }
 
     /// The beam of `width` and `top_k` over the configured base (`greedy`: over
@@ -334,8 +352,10 @@ impl Beam {
     }
 
     /// The local search from each of `starts` with an equal share of `polish` (less `relink`,
-    /// then spent on path relinking); the best result (ties: the earlier start).
-    fn polish(&mut self, root: &AdrEnv, starts: Vec<Plan>) -> Plan {
+    /// then spent on path relinking); the best result (ties: the earlier start). With an `end`
+    /// (the `deadline`), the time left until it is shared as the budget is: start `i` stops by
+    /// the time its and the earlier starts' shares of the budget take of it, relinking at `end`.
+    fn polish(&mut self, root: &AdrEnv, starts: Vec<Plan>, end: Option<Instant>) -> Plan {
         let relink = if starts.len() >= 2 {
             self.cfg.relink.min(self.cfg.polish)
         } else {
@@ -344,17 +364,25 @@ impl Beam {
         let n_starts = starts.len();
         let share = (self.cfg.polish - relink) / n_starts;
         let from = best_of(&starts).reward;
+        let now = Instant::now();
+        let left = end.map(|e| e.saturating_duration_since(now));
+        let stops: Vec<Option<Instant>> = (1..=n_starts)
+            .map(|i| {
+                let through = (i * share) as f64 / self.cfg.polish as f64;
+                left.map(|l| now + l.mul_f64(through))
+            })
+            .collect();
         let mut polished = Vec::with_capacity(starts.len());
         for (i, start) in starts.into_iter().enumerate() {
             let cfg = self
                 .cfg
-                .local(share, kick_seed(self.seed, self.cfg.seed, i));
+                .local(share, kick_seed(self.seed, self.cfg.seed, i), stops[i]);
             let (plan, stats) = local::improve(root, start, &cfg);
             self.count(&stats);
             polished.push(plan);
         }
         if relink > 0
-            && let Some(plan) = self.relink(root, &polished, relink, n_starts)
+            && let Some(plan) = self.relink(root, &polished, relink, n_starts, end)
         {
             polished.push(plan);
         }
@@ -372,6 +400,7 @@ impl Beam {
         polished: &[Plan],
         budget: usize,
         start: usize,
+        end: Option<Instant>,
     ) -> Option<Plan> {
         // the two of most reward (ties: the earlier)
         let mut order: Vec<&Plan> = polished.iter().collect();
@@ -384,7 +413,7 @@ impl Beam {
             .into_iter()
             .chain(local::crossovers(b, a, n))
         {
-            if used >= budget {
+            if used >= budget || end.is_some_and(|e| Instant::now() >= e) {
                 break;
             }
             used += 1;
@@ -402,9 +431,11 @@ impl Beam {
             actions,
             reward: v.reward,
         };
-        let cfg = self
-            .cfg
-            .local(budget - used, kick_seed(self.seed, self.cfg.seed, start));
+        let cfg = self.cfg.local(
+            budget - used,
+            kick_seed(self.seed, self.cfg.seed, start),
+            end,
+        );
         let (plan, stats) = local::improve(root, child, &cfg);
         self.count(&stats);
         // the local search returns a start it cannot better as it came, and a crossing's
@@ -422,6 +453,7 @@ impl Beam {
         p.kicks += stats.kicks;
         p.bounded += stats.bounded;
         p.lagged += stats.lagged;
+        p.out_of_time += stats.out_of_time;
     }
 }
 

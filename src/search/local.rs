@@ -56,9 +56,11 @@
 //! accepted even at less slack (a walk over the plateau); the best plan seen is the result. The
 //! budget counts replayed plans (recalled scans counted as the replays they stand for) and the
 //! kicks draw from a seeded generator, so the result depends on the seed and the budget, never
-//! on the machine's speed.
+//! on the machine's speed. Only a search given a clock to stop at as well ([`LocalConfig::stop`],
+//! the beam's `deadline`) depends on it, where the clock stops it first.
 
 use std::collections::HashMap;
+use std::time::Instant;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -73,6 +75,11 @@ use crate::search::Plan;
 /// in two rounds for 2^12 to 2^15 slots, within noise of each other; 2^16 slots gained
 /// nothing over 2^14, and 2^20 was slower than 2^12 (its lookups miss the cache).
 const MEMO_BITS: u32 = 14;
+
+/// A search with a [`LocalConfig::stop`] reads the clock again after at least this many
+/// replayed plans (each takes well under a microsecond to a few, so the clock costs nothing
+/// and is read every few hundred microseconds at most).
+pub const CLOCK_EVERY: usize = 256;
 
 /// Moves of one action are tried up to this many places away.
 pub const RELOCATE_SPAN: usize = 6;
@@ -98,6 +105,11 @@ pub struct LocalConfig {
     /// With `lag`, give up only the lagging replays that also have no more Δv left than the
     /// plan had at that action (module docs).
     pub lag_poorer: bool,
+    /// Also stop at this instant (`None`: the budget alone). The clock is read every
+    /// [`CLOCK_EVERY`] replayed plans at most, between positions of a scan and between kicks,
+    /// so the search overruns it by one position's changes at most. A search stopped by the
+    /// clock depends on the machine's speed, unlike one stopped by its budget.
+    pub stop: Option<Instant>,
 }
 
 impl Default for LocalConfig {
@@ -110,6 +122,7 @@ impl Default for LocalConfig {
             refuel_pairs: false,
             lag: 0.0,
             lag_poorer: false,
+            stop: None,
         }
     }
 }
@@ -138,6 +151,8 @@ pub struct LocalStats {
     pub repeated: usize,
     /// Reward gained over the starting plan.
     pub gain: f64,
+    /// Searches stopped by the clock ([`LocalConfig::stop`]) before their budget was spent.
+    pub out_of_time: usize,
 }
 
 impl LocalStats {
@@ -494,6 +509,10 @@ struct Search<'a> {
     scans: Option<HashMap<ScanKey, ScanRecord>>,
     /// Whether rejections are recorded and answered from the record ([`Tried`]).
     tried: bool,
+    /// [`LocalConfig::stop`].
+    stop: Option<Instant>,
+    /// The count of replayed plans at which the clock is read next.
+    next_clock: usize,
 }
 
 impl<'a> Search<'a> {
@@ -903,12 +922,32 @@ impl<'a> Search<'a> {
         found
     }
 
+    /// Whether the budget is spent. Past [`LocalConfig::stop`] (read every [`CLOCK_EVERY`]
+    /// replayed plans) the budget is cut to what was spent, so every later test of it stops
+    /// too, and an unfinished scan is not recorded.
+    fn spent(&mut self) -> bool {
+        if self.stats.evals >= self.budget {
+            return true;
+        }
+        if let Some(stop) = self.stop
+            && self.stats.evals >= self.next_clock
+        {
+            self.next_clock = self.stats.evals + CLOCK_EVERY;
+            if Instant::now() >= stop {
+                self.budget = self.stats.evals;
+                self.stats.out_of_time = 1;
+                return true;
+            }
+        }
+        false
+    }
+
     /// [`scan`](Self::scan) run, from position `first`.
     fn scan_from(&mut self, cur: &mut Current<'a>, gain: bool, first: usize) -> Option<usize> {
         let len = cur.plan.len();
         let mut p = first;
         for _ in 0..=len {
-            if self.stats.evals >= self.budget {
+            if self.spent() {
                 return None;
             }
             if self.improve_at(cur, p, gain) {
@@ -1025,11 +1064,13 @@ pub(super) fn improve_memo(
         lag_poorer: cfg.lag_poorer,
         scans: recall.then(HashMap::new),
         tried,
+        stop: cfg.stop,
+        next_clock: 0,
     };
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     search.descend(&mut cur);
     let mut best = (cur.plan.clone(), cur.value());
-    while search.stats.evals < search.budget && cfg.kick > 0 && !cur.plan.is_empty() {
+    while !search.spent() && cfg.kick > 0 && !cur.plan.is_empty() {
         search.stats.kicks += 1;
         let len = cur.plan.len();
         let m = rng.random_range(1..=cfg.kick.min(len));
@@ -1105,6 +1146,8 @@ mod tests {
             lag_poorer: false,
             scans: None,
             tried: false,
+            stop: None,
+            next_clock: 0,
         };
         (cur, search)
     }

@@ -1233,7 +1233,7 @@ fn beam_seed_restarts_the_local_search() {
             (plan, beam.last.polish)
         };
         // seeded by the episode's seed (7) alone
-        let (alone, alone_stats) = improve(&env, start, &cfg.local(cfg.polish, 7));
+        let (alone, alone_stats) = improve(&env, start, &cfg.local(cfg.polish, 7, None));
         let zero = run(0);
         assert_eq!(zero.0.actions, alone.actions, "{sc:?}");
         assert_eq!(zero.1.evals, alone_stats.evals, "{sc:?}");
@@ -1252,5 +1252,85 @@ fn beam_seed_restarts_the_local_search() {
             differs |= stats != zero.1 || plan.actions != zero.0.actions;
         }
         assert!(differs, "{sc:?}: every seed searched as seed 0 did");
+    }
+}
+
+/// A deadline changes nothing it does not reach: a local search or a polished beam given one
+/// far off ends where the budget alone ends, with the same plan and counts. A stop already
+/// past ends the local search at its first reading of the clock, before any replay, with the
+/// start plan; a beam whose deadline passed during its beams plays the best start as it came
+/// (relinking, which replays crossings, stopped too), which is a valid plan.
+#[test]
+fn a_deadline_stops_only_the_searches_it_reaches() {
+    use crate::search::local::{LocalConfig, improve};
+    use std::time::{Duration, Instant};
+    for sc in SCENARIOS {
+        let env = env_of(sc, 50, 3);
+        let start = Beam::new(BeamConfig {
+            width: 2,
+            top_k: 3,
+            ..Default::default()
+        })
+        .search(&env);
+        let cfg = LocalConfig {
+            evals: 2000,
+            near: 5,
+            seed: 3,
+            ..Default::default()
+        };
+        let (plan, stats) = improve(&env, start.clone(), &cfg);
+        let far = Instant::now() + Duration::from_secs(3600);
+        let (far_plan, far_stats) = improve(
+            &env,
+            start.clone(),
+            &LocalConfig {
+                stop: Some(far),
+                ..cfg
+            },
+        );
+        assert_eq!(far_plan.actions, plan.actions, "{sc:?}");
+        assert_eq!(far_stats, stats, "{sc:?}");
+        assert_eq!(stats.out_of_time, 0, "{sc:?}");
+        assert!(stats.evals > 0, "{sc:?}");
+        let past = LocalConfig {
+            stop: Some(Instant::now()),
+            ..cfg
+        };
+        let (kept, cut) = improve(&env, start.clone(), &past);
+        assert_eq!(kept.actions, start.actions, "{sc:?}");
+        assert_eq!((cut.evals, cut.out_of_time), (0, 1), "{sc:?}: {cut:?}");
+
+        let beam = BeamConfig {
+            width: 2,
+            top_k: 3,
+            polish: 2000,
+            near: 5,
+            greedy_width: 2,
+            relink: 500,
+            ..Default::default()
+        };
+        let run = |deadline: f64| {
+            let mut b = Beam::new(BeamConfig {
+                deadline,
+                ..beam.clone()
+            });
+            b.begin_episode(5);
+            (b.search(&env), b.last.polish)
+        };
+        let (p0, s0) = run(0.0);
+        let (p1, s1) = run(3600.0);
+        assert_eq!(p1.actions, p0.actions, "{sc:?}");
+        assert_eq!(s1, s0, "{sc:?}");
+        let (p2, s2) = run(1e-9);
+        assert_eq!(s2.evals, 0, "{sc:?}: {s2:?}");
+        assert_eq!(s2.out_of_time, 2, "{sc:?}: both starts stopped: {s2:?}");
+        let starts = Beam::new(BeamConfig {
+            polish: 0,
+            ..beam.clone()
+        })
+        .search(&env);
+        assert_eq!(p2.actions, starts.actions, "{sc:?}");
+        let r = env.play(&p2.actions).expect("valid in the env");
+        assert!((r - p2.reward).abs() < 1e-9, "{sc:?}");
     }
 }
