@@ -217,8 +217,11 @@ impl Beam {
         if self.cfg.polish == 0 {
             return best_of(&starts).clone();
         }
-        let end =
-            (self.cfg.deadline > 0.0).then(|| began + Duration::from_secs_f64(self.cfg.deadline));
+        // a deadline beyond what the clock can hold (or not a number) is none
+        let end = Duration::try_from_secs_f64(self.cfg.deadline)
+            .ok()
+            .filter(|d| !d.is_zero())
+            .and_then(|d| began.checked_add(d));
         self.polish(root, starts, end)
     }
 

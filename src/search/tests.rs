@@ -1259,7 +1259,8 @@ fn beam_seed_restarts_the_local_search() {
 /// far off ends where the budget alone ends, with the same plan and counts. A stop already
 /// past ends the local search at its first reading of the clock, before any replay, with the
 /// start plan; a beam whose deadline passed during its beams plays the best start as it came
-/// (relinking, which replays crossings, stopped too), which is a valid plan.
+/// (relinking, which replays crossings, stopped too), which is a valid plan. A deadline the
+/// clock cannot hold (infinite) is none.
 #[test]
 fn a_deadline_stops_only_the_searches_it_reaches() {
     use crate::search::local::{LocalConfig, improve};
@@ -1318,9 +1319,11 @@ fn a_deadline_stops_only_the_searches_it_reaches() {
             (b.search(&env), b.last.polish)
         };
         let (p0, s0) = run(0.0);
-        let (p1, s1) = run(3600.0);
-        assert_eq!(p1.actions, p0.actions, "{sc:?}");
-        assert_eq!(s1, s0, "{sc:?}");
+        for far in [3600.0, f64::INFINITY] {
+            let (p1, s1) = run(far);
+            assert_eq!(p1.actions, p0.actions, "{sc:?} {far}");
+            assert_eq!(s1, s0, "{sc:?} {far}");
+        }
         let (p2, s2) = run(1e-9);
         assert_eq!(s2.evals, 0, "{sc:?}: {s2:?}");
         assert_eq!(s2.out_of_time, 2, "{sc:?}: both starts stopped: {s2:?}");
