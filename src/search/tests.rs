@@ -1044,18 +1044,23 @@ fn crossovers_join_one_plan_to_the_other_at_shared_debris() {
     assert!(local::crossovers(&[1, 2], &[3, 4], n).is_empty());
 }
 
+/// The plan of a greedy beam of width 2 over 3 candidates: a quick complete plan to start from.
+fn narrow_beam_plan(env: &AdrEnv) -> Plan {
+    Beam::new(BeamConfig {
+        width: 2,
+        top_k: 3,
+        ..Default::default()
+    })
+    .search(env)
+}
+
 /// `replayed` keeps a valid plan as it is, with the env's reward, and drops a debris that
 /// comes again (visited, so invalid) without stopping the rest.
 #[test]
 fn replayed_drops_only_the_invalid_actions() {
     for sc in SCENARIOS {
         let env = env_of(sc, 20, 3);
-        let plan = Beam::new(BeamConfig {
-            width: 2,
-            top_k: 3,
-            ..Default::default()
-        })
-        .search(&env);
+        let plan = narrow_beam_plan(&env);
         let (same, v) = local::replayed(&env, &plan.actions);
         assert_eq!(
             (same, v.reward),
@@ -1267,12 +1272,7 @@ fn a_deadline_stops_only_the_searches_it_reaches() {
     use std::time::{Duration, Instant};
     for sc in SCENARIOS {
         let env = env_of(sc, 50, 3);
-        let start = Beam::new(BeamConfig {
-            width: 2,
-            top_k: 3,
-            ..Default::default()
-        })
-        .search(&env);
+        let start = narrow_beam_plan(&env);
         let cfg = LocalConfig {
             evals: 2000,
             near: 5,
