@@ -105,9 +105,11 @@ pub struct LocalConfig {
     /// With `lag`, give up only the lagging replays that also have no more Δv left than the
     /// plan had at that action (module docs).
     pub lag_poorer: bool,
-    /// Also stop at this instant (`None`: the budget alone). The clock is read every
-    /// [`CLOCK_EVERY`] replayed plans at most, between positions of a scan and between kicks,
-    /// so the search overruns it by one position's changes at most. A search stopped by the
+    /// Also stop at this instant (`None`: the budget alone). The clock is read between
+    /// positions of a scan and between kicks, once at least [`CLOCK_EVERY`] replayed plans have
+    /// been counted since it was last read, so the search runs past the instant by at most that
+    /// many replays and one position's changes (well under a millisecond here; 0.901 s for a
+    /// beam's `deadline` of 0.9 s, the episode's play-out included). A search stopped by the
     /// clock depends on the machine's speed, unlike one stopped by its budget.
     pub stop: Option<Instant>,
 }
