@@ -135,7 +135,9 @@ def plan(
             ``dv_max_km_s`` and/or ``duration_days`` (over the nominal mission); the keyword
             arguments of the same names override either.
         planner: ``NAME[:KEY=VALUE,...]`` as on ``adr-eval --planners``, e.g. ``"beam:width=16"``
-            or ``"puct:policy=checkpoints/objectwise-randomized,sims=400"``.
+            or ``"puct:policy=objectwise-randomized,sims=400"`` (a shipped checkpoint by its bare
+            name, from any directory); ``"beam:…,polish=N,deadline=S"`` bounds the search's
+            seconds instead of fixing its plans.
         seed: seed of the planner's randomness (and of the field when ``field`` is ``None``);
             by default the field's seed when ``field`` is one (as the evaluator seeds a case),
             else 0. So ``plan(1000 + k, ...)`` is ``adr-eval``'s case k for every planner.
