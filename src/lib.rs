@@ -48,3 +48,11 @@ pub fn shipped_locations(rel: &std::path::Path) -> [std::path::PathBuf; 2] {
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(rel),
     ]
 }
+
+/// Where a user-given path `p` is looked for as a shipped file of folder `dir` (`configs`,
+/// `checkpoints`): only a bare name (one component) that is no path here is one, looked for in
+/// [`shipped_locations`] of `dir/p`; `None` for any other path, which means what it says.
+pub fn shipped_places(dir: &str, p: &std::path::Path) -> Option<[std::path::PathBuf; 2]> {
+    (!p.exists() && p.components().count() == 1)
+        .then(|| shipped_locations(&std::path::Path::new(dir).join(p)))
+}

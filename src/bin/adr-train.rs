@@ -72,14 +72,10 @@ struct Cli {
 }
 
 /// A config path as given, else a bare name looked up in `configs/` by
-/// [`adr::shipped_locations`] (`./configs`, then the source tree this binary was built from).
+/// [`adr::shipped_places`] (`./configs`, then the source tree this binary was built from).
 fn find_config(p: &Path) -> PathBuf {
-    if p.exists() || p.components().count() > 1 {
-        return p.to_path_buf();
-    }
-    adr::shipped_locations(&Path::new("configs").join(p))
-        .into_iter()
-        .find(|c| c.exists())
+    adr::shipped_places("configs", p)
+        .and_then(|places| places.into_iter().find(|c| c.exists()))
         .unwrap_or_else(|| p.to_path_buf())
 }
 

@@ -210,14 +210,13 @@ pub fn save_model(dir: &Path, model: &ActorCritic, meta: &Meta) -> Result<()> {
 /// Resolve a user-given checkpoint path: a checkpoint directory, or a run directory (its `best`,
 /// else its `latest`). A bare name that is no directory here (`objectwise-randomized`, as the
 /// tables label a planner's network) is the shipped checkpoint of that name, looked up in
-/// [`crate::shipped_locations`] (`./checkpoints`, then the source tree this crate was built
+/// [`crate::shipped_places`] (`./checkpoints`, then the source tree this crate was built
 /// from), so a label pasted back into `--planners` names the same network from any directory.
 ///
 /// # Errors
 /// [`Error::Checkpoint`] when none of these holds a `meta.json`.
 pub fn resolve(path: &Path) -> Result<PathBuf> {
-    let bare = !path.exists() && path.components().count() == 1;
-    let shipped = bare.then(|| crate::shipped_locations(&Path::new("checkpoints").join(path)));
+    let shipped = crate::shipped_places("checkpoints", path);
     let places = std::iter::once(path.to_path_buf()).chain(shipped.iter().flatten().cloned());
     for place in places {
         for c in [place.clone(), place.join("best"), place.join("latest")] {
