@@ -26,7 +26,8 @@ def secs(s):
     return f"{s * 1e6:.0f} µs"
 
 
-def main(paths):
+def load(paths):
+    """The summaries' rows by (scenario, planner), and the planners in first-seen order."""
     cell, order = {}, []
     for path in paths:
         d = json.load(open(path))
@@ -40,6 +41,11 @@ def main(paths):
             if key in cell:
                 sys.exit(f"{path}: {key} is in an earlier file too")
             cell[key] = r
+    return cell, order
+
+
+def main(paths):
+    cell, order = load(paths)
     print("| planner | nominal | time | fuel | s/case (median: nominal / time / fuel) "
           "| gap to best known (nominal / time / fuel) |")
     print("|---|---:|---:|---:|---|---|")

@@ -33,13 +33,14 @@ def test_the_readme_table_is_the_committed_results():
 
 
 def summary_rows() -> dict[tuple[str, str], dict]:
-    import json
+    """The committed summaries' rows by (scenario, planner), as `readme_table.py` reads them."""
+    import importlib.util
 
-    rows = {}
-    for f in ["results/summary.json", "results/best-known-search/summary.json"]:
-        for r in json.loads((REPO / f).read_text())["summary"]:
-            rows[(r["scenario"], r["planner"])] = r
-    return rows
+    path = REPO / "results" / "readme_table.py"
+    spec = importlib.util.spec_from_file_location("readme_table", path)
+    table = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(table)
+    return table.load([str(REPO / f) for f in table.DEFAULT])[0]
 
 
 def test_the_budget_table_quotes_the_committed_results():
