@@ -21,6 +21,7 @@ pub mod checkpoint;
 pub mod config;
 pub mod dist;
 pub mod distill;
+pub mod es;
 pub mod gae;
 pub mod host;
 pub mod kickstart;
