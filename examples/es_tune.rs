@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use adr::env::{AdrEnv, EnvConfig, Scenario};
-use adr::planner::Planner;
+use adr::planner::run_episode;
 use adr::ppo::agent::PpoPlanner;
 use adr::ppo::checkpoint;
 use adr::ppo::es::{centred_ranks, policy_vector, with_policy_vector};
@@ -48,26 +48,15 @@ struct Args {
     seed: u64,
 }
 
-const SCENARIOS: [Scenario; 3] = [
-    Scenario::Nominal,
-    Scenario::ReducedTime,
-    Scenario::ReducedFuel,
-];
-
 /// Mean visits per scenario of the argmax policy of `model` on fields `seed0 .. seed0 + n`.
 fn visits(model: &ActorCritic, seed0: u64, n: u64) -> [f64; 3] {
     let mut out = [0.0; 3];
     let mut planner = PpoPlanner::new(model);
-    for (s, sc) in SCENARIOS.iter().enumerate() {
+    for (s, sc) in Scenario::ALL.iter().enumerate() {
         let mut total = 0usize;
         for k in 0..n {
             let mut env = AdrEnv::new(EnvConfig::for_scenario(*sc), seed0 + k).expect("env");
-            while let Some(a) = planner.act(&env) {
-                if env.step(a).terminated {
-                    break;
-                }
-            }
-            total += env.visited_count();
+            total += run_episode(&mut env, &mut planner, None).visits;
         }
         out[s] = total as f64 / n as f64;
     }
