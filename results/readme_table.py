@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Print the README's main results table from results/summary.json, the offline searches of
-results/best-known-search/summary.json and the 5 M-plan row of results/best-known-long/ (run
-in two parts: nominal and reduced fuel, reduced time), in the README's format. A planner's
+results/best-known-search/summary.json, the 5 M-plan row of results/best-known-long/ (run
+in two parts: nominal and reduced fuel, reduced time) and the very wide reduced-time beams of
+results/best-known-wide/time/, in the README's format. A planner's
 scenarios may come from several files (one row, in the first file's scenario order); rows are
 in the order the planners first appear. Usage: python3 results/readme_table.py [summary.json ...]"""
 import json
@@ -12,6 +13,7 @@ DEFAULT = [
     "results/best-known-search/summary.json",
     "results/best-known-long/nominal-fuel/summary.json",
     "results/best-known-long/time/summary.json",
+    "results/best-known-wide/time/summary.json",
 ]
 SCENARIOS = ["nominal", "time", "fuel"]
 

@@ -26,6 +26,10 @@ $bin --planners "$(restarts 1 2 3 4)" --scenarios nominal,fuel --cases 100 --see
 $bin --planners "$(restarts 5 6 7 8)" --scenarios nominal,fuel --cases 100 --seed 1000 --no-plots --out results/best-known-restarts/nominal-fuel-2
 $bin --planners "$(restarts 9 10 11 12)" --scenarios nominal,fuel --cases 100 --seed 1000 --no-plots --out results/best-known-restarts/nominal-fuel-3
 $bin --planners "$(restarts 13 14 15 16)" --scenarios nominal,fuel --cases 100 --seed 1000 --no-plots --out results/best-known-restarts/nominal-fuel-4
+# very wide greedy beams on reduced time, 16x and 64x the widest above (about 4 and 26 min on 2
+# cores): a check of the reduced-time reference by a search unlike the local search that set it
+$bin --planners "beam:width=4096,top_k=8,beam:width=16384,top_k=16" --scenarios time --cases 100 --seed 1000 \
+    --no-plots --out results/best-known-wide/time
 # the study's comparison, the object-wise policies, MCTS with greedy rollouts, and the search
 # planners (12-27 min on 2 cores with this version, by the day and the hour; 12 min on 2026-12-22)
 $bin $ck --planners mcts,mcts-greedy,greedy-ratio,rollout --planners-file configs/planners.toml \
@@ -42,7 +46,7 @@ $bin --planners "policy-rollout:top_k=8,policy=$m3,policy-rollout:top_k=8,policy
 offline="results/best-known-long/time results/best-known-long/nominal-fuel
     results/best-known-restarts/time results/best-known-restarts/nominal-fuel
     results/best-known-restarts/nominal-fuel-2 results/best-known-restarts/nominal-fuel-3
-    results/best-known-restarts/nominal-fuel-4"
+    results/best-known-restarts/nominal-fuel-4 results/best-known-wide/time"
 $bin best-known results results/best-known-search results/distill/search $offline --seed 1000 \
     --include results/best_known.csv --polish 2000000 --out results/best_known.csv
 for d in results results/best-known-search; do
