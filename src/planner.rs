@@ -19,7 +19,8 @@ pub trait Planner: Send {
 
     /// The search's distribution over the actions (`n_debris + 1` entries summing to 1, zero on
     /// masked actions) at its last decision, for planners that have one: PUCT's root visit
-    /// counts. Learning from search trains toward it (`distill.target = "visits"`).
+    /// counts, the beam's first actions as good as its plan's. Learning from search trains
+    /// toward it (`distill.target = "visits"`).
     fn last_policy(&self) -> Option<Vec<f32>> {
         None
     }

@@ -98,7 +98,8 @@ pub enum DistillTarget {
     /// The expert's action.
     #[default]
     Action,
-    /// The search's visit distribution ([`Planner::last_policy`]).
+    /// The search's visit distribution ([`Planner::last_policy`]): PUCT's root visits, the
+    /// beam's equally good first actions.
     Visits,
     /// Gumbel MuZero's improved policy, the prior's logits shifted by σ(completed Q)
     /// ([`Planner::last_improved_policy`]): a target weighted by the searched values, so a
@@ -703,14 +704,14 @@ pub fn distill(
         if dc.target.distribution(probe.as_ref()).is_none() {
             let name = match dc.target {
                 DistillTarget::Visits => {
-                    "\"visits\" needs a search that reports a visit distribution"
+                    "\"visits\" needs a search that reports a visit distribution (puct, gumbel, beam)"
                 }
-                _ => "\"improved\" needs a search that reports an improved policy",
+                _ => "\"improved\" needs a search that reports an improved policy (puct, gumbel)",
             };
             return Err(Error::config(
                 "distill.target",
                 format!(
-                    "{name} (puct, gumbel); {} does not: use target = \"action\"",
+                    "{name}; {} does not: use target = \"action\"",
                     expert.label()
                 ),
             ));

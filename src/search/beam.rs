@@ -186,6 +186,10 @@ pub struct Beam {
     base: Base,
     cursor: Option<PlanCursor>,
     seed: u64,
+    /// The best complete plan the last search's beams saw per first action.
+    firsts: BTreeMap<usize, Plan>,
+    /// [`Planner::last_policy`] of the last decision (`None` when it replayed the plan).
+    ties: Option<Vec<f32>>,
     /// Statistics of the last search.
     pub last: BeamStats,
 }
@@ -199,6 +203,8 @@ impl Beam {
             base,
             cursor: None,
             seed: 0,
+            firsts: BTreeMap::new(),
+            ties: None,
             last: BeamStats::default(),
         }
     }
@@ -207,6 +213,7 @@ impl Beam {
     pub fn search(&mut self, root: &AdrEnv) -> Plan {
         let began = Instant::now();
         self.last = BeamStats::default();
+        self.firsts.clear();
         let (best, alts) = self.beam(root, false, self.cfg.width, self.cfg.top_k);
         let mut starts = vec![best];
         if self.cfg.greedy_width > 0 {
@@ -236,7 +243,11 @@ impl Beam {
         top_k: usize,
     ) -> (Plan, Vec<Plan>) {
         let Beam {
-            cfg, base, last, ..
+            cfg,
+            base,
+            last,
+            firsts,
+            ..
         } = self;
         let alt_starts = if greedy { 0 } else { cfg.alt_starts };
         // the best complete plan seen per first action (the first seen of equal reward)
@@ -317,10 +328,9 @@ impl Beam {
                         reward: total,
                     }
                 };
-                if alt_starts > 0
-                    && by_first
-                        .get(&c.actions[0])
-                        .is_none_or(|p| total > p.reward + 1e-9)
+                if by_first
+                    .get(&c.actions[0])
+                    .is_none_or(|p| total > p.reward + 1e-9)
                 {
                     by_first.insert(c.actions[0], whole());
                 }
@@ -343,11 +353,20 @@ impl Beam {
                 .map(|&(_, _, i)| keep[i].take().expect("each child kept once"))
                 .collect();
         }
+        for (&a, p) in &by_first {
+            if firsts.get(&a).is_none_or(|q| p.reward > q.reward + 1e-9) {
+                firsts.insert(a, p.clone());
+            }
+        }
         let first = best.actions.first().copied();
-        let mut alts: Vec<Plan> = by_first
-            .into_values()
-            .filter(|p| p.actions.first().copied() != first)
-            .collect();
+        let mut alts: Vec<Plan> = if alt_starts == 0 {
+            Vec::new()
+        } else {
+            by_first
+                .into_values()
+                .filter(|p| p.actions.first().copied() != first)
+                .collect()
+        };
         // stable: of equal reward, the lower first action
         alts.sort_by(|a, b| b.reward.total_cmp(&a.reward));
         alts.truncate(alt_starts);
@@ -448,6 +467,30 @@ impl Beam {
             .then_some(plan)
     }
 
+    /// Uniform over the first actions of the plans as good as `plan` (its reward, to 1e-9) among
+    /// the best complete plan the last search's beams saw per first action, `plan`'s own first
+    /// action always included: the actions the search found equally good, over `n_actions`.
+    fn tie_policy(&self, plan: &Plan, n_actions: usize) -> Vec<f32> {
+        let mut p = vec![0.0f32; n_actions];
+        if let Some(&a) = plan.actions.first() {
+            p[a] = 1.0;
+        }
+        for (&a, q) in &self.firsts {
+            if q.reward >= plan.reward - 1e-9 {
+                p[a] = 1.0;
+            }
+        }
+        let n: f32 = p.iter().sum();
+        p.iter_mut().for_each(|x| *x /= n.max(1.0));
+        p
+    }
+
+    /// The best complete plan the last search's beams saw per first action (both beams with
+    /// `greedy_width`; before any local search).
+    pub fn first_plans(&self) -> &BTreeMap<usize, Plan> {
+        &self.firsts
+    }
+
     /// Add one local search's counts to the last search's.
     fn count(&mut self, stats: &LocalStats) {
         let p = &mut self.last.polish;
@@ -522,10 +565,12 @@ fn drop_dominated(children: Vec<Node>) -> Vec<Node> {
 impl Planner for Beam {
     fn begin_episode(&mut self, seed: u64) {
         self.cursor = None;
+        self.ties = None;
         self.seed = seed;
     }
 
     fn act(&mut self, env: &AdrEnv) -> Option<usize> {
+        self.ties = None;
         if let Some(a) = self.cursor.as_ref().and_then(|c| c.next(env)) {
             return Some(a);
         }
@@ -533,10 +578,20 @@ impl Planner for Beam {
             return None;
         }
         let plan = self.search(env);
+        self.ties = Some(self.tie_policy(&plan, env.n_actions()));
         let cursor = PlanCursor::new(plan, env);
         let a = cursor.next(env);
         self.cursor = Some(cursor);
         a
+    }
+
+    /// At a decision that searched: uniform over the first actions the search found as good as
+    /// the plan it plays (the best complete plan its beams saw starting with each; the played
+    /// action included), so learning from the beam (`distill.target = "visits"`) does not pick
+    /// one of equally good actions by the search's tie order. `None` at a decision that
+    /// replayed the plan.
+    fn last_policy(&self) -> Option<Vec<f32>> {
+        self.ties.clone()
     }
 }
 

@@ -645,8 +645,9 @@ fn assert_distribution(name: &str, p: &[f32], mask: &[bool]) {
     }
 }
 
-/// PUCT reports its root visit distribution after each decision: a probability vector over
-/// the actions, zero on masked ones; planners without one report none.
+/// PUCT reports its root visit distribution after each decision (the beam its equally good
+/// first actions): a probability vector over the actions, zero on masked ones, with mass on
+/// the played action; planners without one report none.
 #[test]
 fn puct_reports_its_root_visits() {
     let env = env_of(Scenario::Nominal, 10, 8);
@@ -654,7 +655,10 @@ fn puct_reports_its_root_visits() {
         p.begin_episode(1);
         let a = p.act(&env).unwrap();
         let policy = p.last_policy();
-        if !name.starts_with("puct") && !name.starts_with("gumbel") {
+        if !["puct", "gumbel", "beam"]
+            .iter()
+            .any(|f| name.starts_with(f))
+        {
             assert!(policy.is_none(), "{name}");
             continue;
         }
@@ -665,6 +669,58 @@ fn puct_reports_its_root_visits() {
             "{name}: the played action was never visited"
         );
     }
+}
+
+/// At a decision that searched, the beam's `last_policy` is uniform over exactly the first
+/// actions whose best complete plan its beams saw is as good as the plan it plays; each such
+/// plan replays to its reward. At a decision that replayed the plan it reports none.
+#[test]
+fn beam_reports_its_equally_good_first_actions() {
+    let mut tied = 0;
+    for (k, sc) in SCENARIOS.into_iter().enumerate() {
+        for seed in 0..4u64 {
+            let env = env_of(sc, 20, 40 + 4 * k as u64 + seed);
+            for greedy_width in [0, 4] {
+                let mut beam = Beam::new(BeamConfig {
+                    width: 4,
+                    top_k: 6,
+                    greedy_width,
+                    ..Default::default()
+                });
+                beam.begin_episode(seed);
+                let a = beam.act(&env).unwrap();
+                let p = beam.last_policy().expect("a decision that searched");
+                assert_distribution("beam", &p, env.action_masks());
+                let best = beam.first_plans()[&a].reward;
+                let support: Vec<usize> = (0..p.len()).filter(|&b| p[b] > 0.0).collect();
+                assert!(support.contains(&a), "{sc:?} {seed}");
+                for (&b, plan) in beam.first_plans() {
+                    assert_eq!(plan.actions[0], b);
+                    let r = env.play(&plan.actions).expect("valid in the env");
+                    assert!((r - plan.reward).abs() < 1e-9, "{sc:?} {seed} {b}");
+                    assert!(
+                        plan.reward <= best + 1e-9,
+                        "{sc:?} {seed}: {b} beats the plan"
+                    );
+                    let equal = plan.reward >= best - 1e-9;
+                    assert_eq!(p[b] > 0.0, equal, "{sc:?} {seed} {b}");
+                }
+                let share = 1.0 / support.len() as f32;
+                assert!(support.iter().all(|&b| (p[b] - share).abs() < 1e-6));
+                tied += (support.len() > 1) as usize;
+                // the next decision follows the plan without searching
+                let mut next = env.clone();
+                next.step(a);
+                if beam.act(&next).is_some() {
+                    assert!(beam.last_policy().is_none(), "{sc:?} {seed}");
+                }
+            }
+        }
+    }
+    assert!(
+        tied >= 3,
+        "only {tied} searches had equally good first actions"
+    );
 }
 
 /// PUCT's improved policy (softmax of logit + σ(completed Q)) is a distribution over the valid
