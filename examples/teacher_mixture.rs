@@ -13,12 +13,15 @@
 //!
 //! A student whose ~12 % of disagreements were scattered at random would score like the mixture
 //! at p ≈ 0.88; one that reproduces the prior's choices exactly where the teacher overrules it
-//! scores like p = 0. `configs/README.md` quotes this run:
+//! scores like p = 0. `configs/README.md` quotes these runs (the third's output is in
+//! `results/distill/teacher-mixture/`):
 //!
 //! ```text
 //! cargo run --release --example teacher_mixture -- --p 0,0.5,0.88,1
 //! cargo run --release --example teacher_mixture -- --p 1 \
 //!     --second puct:policy=checkpoints/objectwise-randomized,sims=400,c=0.5,batch=16
+//! cargo run --release --example teacher_mixture -- --teacher beam:top_k=8 \
+//!     --prior checkpoints/objectwise-distilled --p 0,0.57,0.88,1 --seed 6000
 //! ```
 
 use std::path::PathBuf;
