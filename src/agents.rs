@@ -55,7 +55,7 @@ pub const PLANNERS: [(&str, &str); 14] = [
     ),
     (
         "beam",
-        "beam search over partial plans; width=16, top_k=0 (all), dedup=true, base=greedy-ratio|greedy-dv|greedy-time, policy=CHECKPOINT (network completions instead of base), polish=0 (local search on the best plan: changed plans replayed), kick=3 (most actions a ruin-and-recreate kick removes), near=0 (that search tries only the near debris cheapest to reach; 0: all), refuel_pairs=false (it also tries a refuel then a debris near the station as one change), greedy_width=0 (a second beam over greedy-ratio of this width, greedy_top_k=8, whose best plan is a second start of that search, each start with half of polish), alt_starts=0 (more starts: the first beam's best plans with other first actions, up to this many; polish split equally over all starts), relink=0 (replayed plans of polish kept for path relinking: the local search from the best crossing of the two best polished starts; needs two starts), lag=0 (hours: that search gives up a replay that reaches one of the plan's own actions this much later than the plan did, a heuristic cut; 0: never), lag_poorer=false (with lag, only the lagging replays with no more Δv left than the plan had there), deadline=0 (seconds from the search's start by which that search stops, whatever of polish is left; the plans then depend on the machine's speed; 0: never), seed=0 (mixed into the episode's seed for that search's kicks: another seed, another local search), reuse=true (a child following its parent's completion takes the rest of it)",
+        "beam search over partial plans; width=16, top_k=0 (all), dedup=true, base=greedy-ratio|greedy-dv|greedy-time, policy=CHECKPOINT (network completions instead of base), polish=0 (local search on the best plan: changed plans replayed), kick=3 (most actions a ruin-and-recreate kick removes), near=0 (that search tries only the near debris cheapest to reach; 0: all), refuel_pairs=false (it also tries a refuel then a debris near the station as one change), greedy_width=0 (a second beam over greedy-ratio of this width, greedy_top_k=8, whose best plan is a second start of that search, each start with half of polish), alt_starts=0 (more starts: the first beam's best plans with other first actions, up to this many; polish split equally over all starts), relink=0 (replayed plans of polish kept for path relinking: the local search from the best crossing of the two best polished starts; needs two starts), lag=0 (hours: that search gives up a replay that reaches one of the plan's own actions this much later than the plan did, a heuristic cut; 0: never), lag_poorer=false (with lag, only the lagging replays with no more Δv left than the plan had there), deadline=0 (seconds from the search's start by which that search stops, whatever of polish is left; the plans then depend on the machine's speed; 0: never), seed=0 (mixed into the episode's seed for that search's kicks: another seed, another local search), reuse=true (a child following its parent's completion takes the rest of it), replan=false (search afresh at every decision instead of following the plan found), temp=0.5 (visits: the temperature of its value-weighted policy for distill.target = \"improved\", a softmax over the first actions by the best plan its beams saw after each)",
     ),
     (
         "policy-rollout",
@@ -542,6 +542,8 @@ impl Registry {
         let lag = p.real("lag", d.lag, 0.0, 1e6)?;
         let lag_poorer = p.flag("lag_poorer", d.lag_poorer)?;
         let deadline = p.real("deadline", d.deadline, 0.0, 1e6)?;
+        let temp = p.real("temp", d.temp, 1e-6, 1e6)?;
+        let replan = p.flag("replan", d.replan)?;
         p.unused(
             &[
                 "kick",
@@ -571,6 +573,8 @@ impl Registry {
             ));
         }
         let cfg = BeamConfig {
+            temp,
+            replan,
             deadline,
             alt_starts,
             relink,
@@ -769,6 +773,10 @@ mod tests {
             e.contains("beam.relink") && e.contains("at most polish (100)"),
             "{e}"
         );
+        let e = labels(&["beam:temp=0"]).unwrap_err().to_string();
+        assert!(e.contains("beam.temp"), "{e}");
+        let l = labels(&["beam:temp=0.25", "replan=true"]).unwrap();
+        assert_eq!(l, ["beam:temp=0.25,replan=true"]);
         let e = labels(&["beam:polish=10", "lag_poorer=true"])
             .unwrap_err()
             .to_string();

@@ -706,7 +706,9 @@ pub fn distill(
                 DistillTarget::Visits => {
                     "\"visits\" needs a search that reports a visit distribution (puct, gumbel, beam)"
                 }
-                _ => "\"improved\" needs a search that reports an improved policy (puct, gumbel)",
+                _ => {
+                    "\"improved\" needs a search that reports an improved policy (puct, gumbel, beam)"
+                }
             };
             return Err(Error::config(
                 "distill.target",

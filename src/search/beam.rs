@@ -114,6 +114,15 @@ pub struct BeamConfig {
     /// Seconds from the start of a search by which its local search (`polish`) stops, whatever
     /// of its budget is left (module docs; 0: the budget alone).
     pub deadline: f64,
+    /// Temperature, in visits, of the beam's value-weighted policy
+    /// ([`Planner::last_improved_policy`]): a softmax over the first actions by the reward of
+    /// the best complete plan its beams saw starting with each. Used only by learning from
+    /// search (`distill.target = "improved"`).
+    pub temp: f64,
+    /// Search afresh at every decision instead of following the plan found (so that every
+    /// decision reports [`Planner::last_policy`] and the value-weighted policy, not only those
+    /// off the plan); the plan played can then change on the way.
+    pub replan: bool,
 }
 
 impl BeamConfig {
@@ -153,6 +162,8 @@ impl Default for BeamConfig {
             lag: LocalConfig::default().lag,
             lag_poorer: LocalConfig::default().lag_poorer,
             deadline: 0.0,
+            temp: 0.5,
+            replan: false,
         }
     }
 }
@@ -190,6 +201,8 @@ pub struct Beam {
     firsts: BTreeMap<usize, Plan>,
     /// [`Planner::last_policy`] of the last decision (`None` when it replayed the plan).
     ties: Option<Vec<f32>>,
+    /// [`Planner::last_improved_policy`] of the last decision (`None` when it replayed the plan).
+    soft: Option<Vec<f32>>,
     /// Statistics of the last search.
     pub last: BeamStats,
 }
@@ -205,6 +218,7 @@ impl Beam {
             seed: 0,
             firsts: BTreeMap::new(),
             ties: None,
+            soft: None,
             last: BeamStats::default(),
         }
     }
@@ -485,6 +499,36 @@ impl Beam {
         p
     }
 
+    /// A softmax at temperature [`BeamConfig::temp`] (visits) over the first actions of the
+    /// best complete plan the last search's beams saw per first action, by their rewards, with
+    /// `plan`'s own first action at `plan`'s reward (at least its recorded one): the first
+    /// actions weighted by what the search found after them, zero on those it did not try.
+    fn value_policy(&self, plan: &Plan, n_actions: usize) -> Vec<f32> {
+        let mut r = vec![f64::NEG_INFINITY; n_actions];
+        for (&a, q) in &self.firsts {
+            r[a] = q.reward;
+        }
+        if let Some(&a) = plan.actions.first() {
+            r[a] = r[a].max(plan.reward);
+        }
+        let top = r.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let t = self.cfg.temp.max(1e-9);
+        let w: Vec<f64> = r
+            .iter()
+            .map(|&x| {
+                if x.is_finite() {
+                    ((x - top) / t).exp()
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let z: f64 = w.iter().sum();
+        w.iter()
+            .map(|&x| (x / z.max(f64::MIN_POSITIVE)) as f32)
+            .collect()
+    }
+
     /// The best complete plan the last search's beams saw per first action (both beams with
     /// `greedy_width`; before any local search).
     pub fn first_plans(&self) -> &BTreeMap<usize, Plan> {
@@ -566,12 +610,16 @@ impl Planner for Beam {
     fn begin_episode(&mut self, seed: u64) {
         self.cursor = None;
         self.ties = None;
+        self.soft = None;
         self.seed = seed;
     }
 
     fn act(&mut self, env: &AdrEnv) -> Option<usize> {
         self.ties = None;
-        if let Some(a) = self.cursor.as_ref().and_then(|c| c.next(env)) {
+        self.soft = None;
+        if !self.cfg.replan
+            && let Some(a) = self.cursor.as_ref().and_then(|c| c.next(env))
+        {
             return Some(a);
         }
         if !env.action_masks().iter().any(|&m| m) {
@@ -579,6 +627,7 @@ impl Planner for Beam {
         }
         let plan = self.search(env);
         self.ties = Some(self.tie_policy(&plan, env.n_actions()));
+        self.soft = Some(self.value_policy(&plan, env.n_actions()));
         let cursor = PlanCursor::new(plan, env);
         let a = cursor.next(env);
         self.cursor = Some(cursor);
@@ -592,6 +641,15 @@ impl Planner for Beam {
     /// replayed the plan.
     fn last_policy(&self) -> Option<Vec<f32>> {
         self.ties.clone()
+    }
+
+    /// The beam's value-weighted policy at a decision that searched: a softmax at
+    /// [`BeamConfig::temp`] over the first actions by the best complete plan its beams saw
+    /// after each (no prior: the beam has none), so a first action whose plan is a visit short
+    /// of the best still gets a share, and one much worse next to none. `None` at a decision
+    /// that replayed the plan.
+    fn last_improved_policy(&self) -> Option<Vec<f32>> {
+        self.soft.clone()
     }
 }
 

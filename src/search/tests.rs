@@ -723,6 +723,71 @@ fn beam_reports_its_equally_good_first_actions() {
     );
 }
 
+/// The beam's value-weighted policy (its `last_improved_policy`) is the softmax at `temp` over
+/// the first actions it tried, by the best complete plan its beams saw after each: the odds of
+/// any two are exp(reward difference / temp), the played action has the largest share, the
+/// actions it did not try none. With `replan` every decision searches and reports both
+/// policies; without, a decision that follows the plan reports neither.
+#[test]
+fn beam_weighs_its_first_actions_by_their_plans() {
+    let mut graded = 0;
+    for (k, sc) in SCENARIOS.into_iter().enumerate() {
+        for seed in 0..3u64 {
+            let env = env_of(sc, 20, 70 + 3 * k as u64 + seed);
+            for temp in [0.25, 1.0] {
+                let mut beam = Beam::new(BeamConfig {
+                    width: 4,
+                    top_k: 6,
+                    temp,
+                    ..Default::default()
+                });
+                beam.begin_episode(seed);
+                let a = beam.act(&env).unwrap();
+                let pi = beam
+                    .last_improved_policy()
+                    .expect("a decision that searched");
+                assert_distribution("beam", &pi, env.action_masks());
+                let firsts = beam.first_plans();
+                let best = firsts[&a].reward;
+                for (b, &x) in pi.iter().enumerate() {
+                    let Some(plan) = firsts.get(&b) else {
+                        assert_eq!(x, 0.0, "{sc:?} {seed}: {b} was not tried");
+                        continue;
+                    };
+                    assert!(x <= pi[a] + 1e-6, "{sc:?} {seed}: {b} above the played {a}");
+                    let odds = ((plan.reward - best) / temp).exp();
+                    assert!(
+                        (f64::from(x) / f64::from(pi[a]) - odds).abs() < 1e-4,
+                        "{sc:?} {seed} {b}: {x} against {} at odds {odds}",
+                        pi[a]
+                    );
+                    graded += (plan.reward < best - 0.5) as usize;
+                }
+                for replan in [false, true] {
+                    let mut beam = Beam::new(BeamConfig {
+                        width: 4,
+                        top_k: 6,
+                        replan,
+                        ..Default::default()
+                    });
+                    beam.begin_episode(seed);
+                    let mut next = env.clone();
+                    next.step(beam.act(&env).unwrap());
+                    if beam.act(&next).is_some() {
+                        let searched = beam.last_improved_policy().is_some();
+                        assert_eq!(searched, replan, "{sc:?} {seed}");
+                        assert_eq!(beam.last_policy().is_some(), replan, "{sc:?} {seed}");
+                    }
+                }
+            }
+        }
+    }
+    assert!(
+        graded >= 3,
+        "only {graded} first actions a half visit short"
+    );
+}
+
 /// PUCT's improved policy (softmax of logit + σ(completed Q)) is a distribution over the valid
 /// actions with mass on every one of them. With a uniform prior (no network) and max backup it
 /// only reorders by searched value, so the action PUCT plays (the best Q) has the largest
@@ -737,6 +802,11 @@ fn puct_reports_an_improved_policy_that_favours_the_searched_best() {
             p.begin_episode(1);
             let a = p.act(&env).unwrap();
             let improved = p.last_improved_policy();
+            if name.starts_with("beam") {
+                // its value-weighted policy over the first actions it tried (the next test)
+                assert!(improved.is_some(), "{name}");
+                continue;
+            }
             if !name.starts_with("puct") && !name.starts_with("gumbel") {
                 assert!(improved.is_none(), "{name}");
                 continue;
