@@ -671,6 +671,19 @@ fn puct_reports_its_root_visits() {
     }
 }
 
+/// A beam of width 4 over the 6 candidates of best greedy-ratio score (the rest as `cfg`), and
+/// its first decision on `env` in an episode of seed `seed`.
+fn first_decision(env: &AdrEnv, seed: u64, cfg: BeamConfig) -> (Beam, usize) {
+    let mut beam = Beam::new(BeamConfig {
+        width: 4,
+        top_k: 6,
+        ..cfg
+    });
+    beam.begin_episode(seed);
+    let a = beam.act(env).expect("a field with a valid action");
+    (beam, a)
+}
+
 /// At a decision that searched, the beam's `last_policy` is uniform over exactly the first
 /// actions whose best complete plan its beams saw is as good as the plan it plays; each such
 /// plan replays to its reward. At a decision that replayed the plan it reports none.
@@ -681,14 +694,14 @@ fn beam_reports_its_equally_good_first_actions() {
         for seed in 0..4u64 {
             let env = env_of(sc, 20, 40 + 4 * k as u64 + seed);
             for greedy_width in [0, 4] {
-                let mut beam = Beam::new(BeamConfig {
-                    width: 4,
-                    top_k: 6,
-                    greedy_width,
-                    ..Default::default()
-                });
-                beam.begin_episode(seed);
-                let a = beam.act(&env).unwrap();
+                let (mut beam, a) = first_decision(
+                    &env,
+                    seed,
+                    BeamConfig {
+                        greedy_width,
+                        ..Default::default()
+                    },
+                );
                 let p = beam.last_policy().expect("a decision that searched");
                 assert_distribution("beam", &p, env.action_masks());
                 let best = beam.first_plans()[&a].reward;
@@ -735,14 +748,14 @@ fn beam_weighs_its_first_actions_by_their_plans() {
         for seed in 0..3u64 {
             let env = env_of(sc, 20, 70 + 3 * k as u64 + seed);
             for temp in [0.25, 1.0] {
-                let mut beam = Beam::new(BeamConfig {
-                    width: 4,
-                    top_k: 6,
-                    temp,
-                    ..Default::default()
-                });
-                beam.begin_episode(seed);
-                let a = beam.act(&env).unwrap();
+                let (beam, a) = first_decision(
+                    &env,
+                    seed,
+                    BeamConfig {
+                        temp,
+                        ..Default::default()
+                    },
+                );
                 let pi = beam
                     .last_improved_policy()
                     .expect("a decision that searched");
@@ -764,15 +777,16 @@ fn beam_weighs_its_first_actions_by_their_plans() {
                     graded += (plan.reward < best - 0.5) as usize;
                 }
                 for replan in [false, true] {
-                    let mut beam = Beam::new(BeamConfig {
-                        width: 4,
-                        top_k: 6,
-                        replan,
-                        ..Default::default()
-                    });
-                    beam.begin_episode(seed);
+                    let (mut beam, a) = first_decision(
+                        &env,
+                        seed,
+                        BeamConfig {
+                            replan,
+                            ..Default::default()
+                        },
+                    );
                     let mut next = env.clone();
-                    next.step(beam.act(&env).unwrap());
+                    next.step(a);
                     if beam.act(&next).is_some() {
                         let searched = beam.last_improved_policy().is_some();
                         assert_eq!(searched, replan, "{sc:?} {seed}");
