@@ -13,7 +13,7 @@
 //!
 //! A student whose ~12 % of disagreements were scattered at random would score like the mixture
 //! at p ≈ 0.88; one that reproduces the prior's choices exactly where the teacher overrules it
-//! scores like p = 0. `configs/README.md` quotes these runs (the third's output is in
+//! scores like p = 0. `configs/README.md` quotes these runs (their outputs are in
 //! `results/distill/teacher-mixture/`):
 //!
 //! ```text
