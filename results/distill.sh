@@ -18,6 +18,8 @@
 #                                          (100 simulations), the three missions,  ~50 min
 # and the object-wise network without attention, its trunk twice as wide, from scratch:
 #            configs/objectwise-distilled.toml  the same expert, 24 rounds,     ~25 min
+# then where a student's disagreements with its teacher fall (examples/teacher_mixture.rs, into
+# results/distill/teacher-mixture/; with try T1, configs/tries/objectwise-time-beam.toml, ~2 min).
 # (2 cores, each alone; the evaluations take about 5 min.)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -45,5 +47,25 @@ $bin/adr-eval checkpoints/objectwise-distilled checkpoints/objectwise-attention 
 # the object-wise DR policy (the main table's rows, run again here for their seconds)
 od=checkpoints/objectwise-distilled
 ow=checkpoints/objectwise-randomized
-$bin --planners "puct:policy=$od,c=0.5,batch=16,puct:policy=$ow,c=0.5,batch=16,policy-rollout:top_k=8,policy=$od,policy-rollout:top_k=8,policy=$ow" --cases 100 \
+$bin/adr-eval --planners "puct:policy=$od,c=0.5,batch=16,puct:policy=$ow,c=0.5,batch=16,policy-rollout:top_k=8,policy=$od,policy-rollout:top_k=8,policy=$ow" --cases 100 \
     --no-plots --best-known results/best_known.csv --out results/distill/objectwise-search
+# where the students' disagreements with their teachers fall (held-out fields), each output
+# headed by its command
+cargo build --release --locked --example teacher_mixture
+mix=target/release/examples/teacher_mixture
+td=results/distill/teacher-mixture
+mkdir -p $td
+$bin/adr-train --config configs/tries/objectwise-time-beam.toml --quiet --overwrite
+run() {
+    local out=$1 note=$2
+    shift 2
+    { echo "# cargo run --release --example teacher_mixture -- $*$note"; $mix "$@"; } > $td/$out
+}
+run puct-dr.txt "   (defaults: teacher puct:policy=checkpoints/objectwise-randomized,c=0.5,batch=16, prior checkpoints/objectwise-randomized, student checkpoints/objectwise-distilled, fields 5000-5039)" \
+    --p 0,0.5,0.88,1
+run puct-dr-second.txt "" --p 1 \
+    --second puct:policy=checkpoints/objectwise-randomized,sims=400,c=0.5,batch=16
+run beam-w1.txt "" --teacher beam:top_k=8 --prior $od --student $od \
+    --p 0,0.57,0.88,1 --seed 6000 --fields 40
+run beam-w1-student-t1.txt "   (student: try T1's best/, not shipped)" --teacher beam:top_k=8 \
+    --prior $od --student runs/objectwise-time-beam/best --p 0,1 --seed 6000 --fields 40

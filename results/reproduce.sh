@@ -4,7 +4,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bin=target/release/adr-eval
-[ -x "$bin" ] || cargo build --release --locked
+cargo build --release --locked  # a no-op when up to date; never a stale binary
 ck="checkpoints/nominal checkpoints/randomized checkpoints/objectwise-nominal checkpoints/objectwise-randomized"
 ow=checkpoints/objectwise-randomized
 # the best-known reference, an offline budget (about 50 min on 2 cores): a wide beam over greedy
