@@ -168,6 +168,14 @@ impl Default for BeamConfig {
     }
 }
 
+/// What the beam's reported policies need of the plan a decision searched for.
+#[derive(Clone, Copy, Debug)]
+struct Decided {
+    first: Option<usize>,
+    reward: f64,
+    n_actions: usize,
+}
+
 pub(super) struct Node {
     env: AdrEnv,
     actions: Vec<usize>,
@@ -199,10 +207,9 @@ pub struct Beam {
     seed: u64,
     /// The best complete plan the last search's beams saw per first action.
     firsts: BTreeMap<usize, Plan>,
-    /// [`Planner::last_policy`] of the last decision (`None` when it replayed the plan).
-    ties: Option<Vec<f32>>,
-    /// [`Planner::last_improved_policy`] of the last decision (`None` when it replayed the plan).
-    soft: Option<Vec<f32>>,
+    /// The plan the last decision searched for (`None` when it replayed the plan), from which
+    /// and `firsts` [`Planner::last_policy`] and [`Planner::last_improved_policy`] are read.
+    decided: Option<Decided>,
     /// Statistics of the last search.
     pub last: BeamStats,
 }
@@ -217,8 +224,7 @@ impl Beam {
             cursor: None,
             seed: 0,
             firsts: BTreeMap::new(),
-            ties: None,
-            soft: None,
+            decided: None,
             last: BeamStats::default(),
         }
     }
@@ -342,10 +348,7 @@ impl Beam {
                         reward: total,
                     }
                 };
-                if by_first
-                    .get(&c.actions[0])
-                    .is_none_or(|p| total > p.reward + 1e-9)
-                {
+                if improves(&by_first, c.actions[0], total) {
                     by_first.insert(c.actions[0], whole());
                 }
                 if total > best.reward + 1e-9 {
@@ -368,7 +371,7 @@ impl Beam {
                 .collect();
         }
         for (&a, p) in &by_first {
-            if firsts.get(&a).is_none_or(|q| p.reward > q.reward + 1e-9) {
+            if improves(firsts, a, p.reward) {
                 firsts.insert(a, p.clone());
             }
         }
@@ -481,52 +484,17 @@ impl Beam {
             .then_some(plan)
     }
 
-    /// Uniform over the first actions of the plans as good as `plan` (its reward, to 1e-9) among
-    /// the best complete plan the last search's beams saw per first action, `plan`'s own first
-    /// action always included: the actions the search found equally good, over `n_actions`.
-    fn tie_policy(&self, plan: &Plan, n_actions: usize) -> Vec<f32> {
-        let mut p = vec![0.0f32; n_actions];
-        if let Some(&a) = plan.actions.first() {
-            p[a] = 1.0;
-        }
-        for (&a, q) in &self.firsts {
-            if q.reward >= plan.reward - 1e-9 {
-                p[a] = 1.0;
-            }
-        }
-        let n: f32 = p.iter().sum();
-        p.iter_mut().for_each(|x| *x /= n.max(1.0));
-        p
-    }
-
-    /// A softmax at temperature [`BeamConfig::temp`] (visits) over the first actions of the
-    /// best complete plan the last search's beams saw per first action, by their rewards, with
-    /// `plan`'s own first action at `plan`'s reward (at least its recorded one): the first
-    /// actions weighted by what the search found after them, zero on those it did not try.
-    fn value_policy(&self, plan: &Plan, n_actions: usize) -> Vec<f32> {
-        let mut r = vec![f64::NEG_INFINITY; n_actions];
+    /// Per action, the reward of the best complete plan the last search's beams saw starting
+    /// with it, the played action at the played plan's reward at least, −∞ on those not tried.
+    fn first_rewards(&self, d: &Decided) -> Vec<f64> {
+        let mut r = vec![f64::NEG_INFINITY; d.n_actions];
         for (&a, q) in &self.firsts {
             r[a] = q.reward;
         }
-        if let Some(&a) = plan.actions.first() {
-            r[a] = r[a].max(plan.reward);
+        if let Some(a) = d.first {
+            r[a] = r[a].max(d.reward);
         }
-        let top = r.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let t = self.cfg.temp.max(1e-9);
-        let w: Vec<f64> = r
-            .iter()
-            .map(|&x| {
-                if x.is_finite() {
-                    ((x - top) / t).exp()
-                } else {
-                    0.0
-                }
-            })
-            .collect();
-        let z: f64 = w.iter().sum();
-        w.iter()
-            .map(|&x| (x / z.max(f64::MIN_POSITIVE)) as f32)
-            .collect()
+        r
     }
 
     /// The best complete plan the last search's beams saw per first action (both beams with
@@ -555,6 +523,20 @@ fn kick_seed(episode: u64, restart: u64, start: usize) -> u64 {
     episode
         .wrapping_add(restart.wrapping_mul(0x9E37_79B9_7F4A_7C15))
         .wrapping_add(start as u64)
+}
+
+/// Whether a plan of `reward` starting with `a` beats the one `by_first` holds for `a` (by more
+/// than 1e-9; of equal reward the first seen stays), or it holds none.
+fn improves(by_first: &BTreeMap<usize, Plan>, a: usize, reward: f64) -> bool {
+    by_first.get(&a).is_none_or(|p| reward > p.reward + 1e-9)
+}
+
+/// Weights scaled to sum to 1 (all zeros stay zeros), as `f32`.
+fn normalized(w: Vec<f64>) -> Vec<f32> {
+    let z: f64 = w.iter().sum();
+    w.iter()
+        .map(|&x| (x / z.max(f64::MIN_POSITIVE)) as f32)
+        .collect()
 }
 
 /// The plan of most reward among `plans` (ties: the first).
@@ -609,14 +591,12 @@ fn drop_dominated(children: Vec<Node>) -> Vec<Node> {
 impl Planner for Beam {
     fn begin_episode(&mut self, seed: u64) {
         self.cursor = None;
-        self.ties = None;
-        self.soft = None;
+        self.decided = None;
         self.seed = seed;
     }
 
     fn act(&mut self, env: &AdrEnv) -> Option<usize> {
-        self.ties = None;
-        self.soft = None;
+        self.decided = None;
         if !self.cfg.replan
             && let Some(a) = self.cursor.as_ref().and_then(|c| c.next(env))
         {
@@ -626,8 +606,11 @@ impl Planner for Beam {
             return None;
         }
         let plan = self.search(env);
-        self.ties = Some(self.tie_policy(&plan, env.n_actions()));
-        self.soft = Some(self.value_policy(&plan, env.n_actions()));
+        self.decided = Some(Decided {
+            first: plan.actions.first().copied(),
+            reward: plan.reward,
+            n_actions: env.n_actions(),
+        });
         let cursor = PlanCursor::new(plan, env);
         let a = cursor.next(env);
         self.cursor = Some(cursor);
@@ -640,7 +623,13 @@ impl Planner for Beam {
     /// one of equally good actions by the search's tie order. `None` at a decision that
     /// replayed the plan.
     fn last_policy(&self) -> Option<Vec<f32>> {
-        self.ties.clone()
+        let d = self.decided?;
+        let r = self.first_rewards(&d);
+        Some(normalized(
+            r.iter()
+                .map(|&x| if x >= d.reward - 1e-9 { 1.0 } else { 0.0 })
+                .collect(),
+        ))
     }
 
     /// The beam's value-weighted policy at a decision that searched: a softmax at
@@ -649,7 +638,21 @@ impl Planner for Beam {
     /// of the best still gets a share, and one much worse next to none. `None` at a decision
     /// that replayed the plan.
     fn last_improved_policy(&self) -> Option<Vec<f32>> {
-        self.soft.clone()
+        let d = self.decided?;
+        let r = self.first_rewards(&d);
+        let top = r.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let t = self.cfg.temp.max(1e-9);
+        Some(normalized(
+            r.iter()
+                .map(|&x| {
+                    if x.is_finite() {
+                        ((x - top) / t).exp()
+                    } else {
+                        0.0
+                    }
+                })
+                .collect(),
+        ))
     }
 }
 
